@@ -1,0 +1,1 @@
+"""MCAP recording and reading as rosbag2 writes it, without ROS."""

@@ -1,0 +1,54 @@
+"""
+Helpers every command-line tool shares: the config file, JSON output, one-sentence errors.
+
+Tools follow ros2cli's shape: ``main(argv=None) -> int``; a user error is one sentence on
+stderr and exit code 2; success is 0.
+"""
+
+import json
+import math
+from pathlib import Path
+import sys
+from typing import Any, Optional
+
+from friction_drive_axis.core.config import AxisConfig
+from friction_drive_axis.core.params_file import load_params_file
+from friction_drive_axis.share import config_path
+
+DEFAULT_CONFIG = 'axis_sim.yaml'
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+
+
+def default_config_path() -> Path:
+    """Return the shipped simulated-axis parameters file."""
+    return config_path(DEFAULT_CONFIG)
+
+
+def load_config(path: Optional[str]) -> AxisConfig:
+    """Load ``path``, or the shipped ``config/axis_sim.yaml`` when None."""
+    return load_params_file(path or default_config_path())
+
+
+def fail(prog: str, message: str, code: int = EXIT_USAGE) -> int:
+    """Print one sentence on stderr and return the exit code to use."""
+    print(f'{prog}: {message}', file=sys.stderr)
+    return code
+
+
+def jsonable(value: Any) -> Any:
+    """Make a value JSON-safe: NaN and infinities become null, tuples lists, recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    return value
+
+
+def dump_json(value: Any) -> str:
+    """Serialise to indented, strict JSON (no NaN)."""
+    return json.dumps(jsonable(value), indent=2, allow_nan=False)

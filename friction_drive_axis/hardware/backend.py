@@ -1,0 +1,229 @@
+"""
+The one small interface every axis backend implements.
+
+Template methods (python-can's ``BusABC.recv`` -> ``_recv_internal`` pattern): the public
+methods check state, clamp, run the watchdog and count; subclasses implement only
+``_open``, ``_close``, ``_read``, ``_write_command`` and ``_stop_output``. The driver node
+talks to this interface only, so a backend is a drop-in.
+
+The tick contract (shared with the plant): :meth:`read` returns the feedback of the current
+tick; :meth:`write_command` holds a force for one period. Time is handed in (``now_s``,
+monotonic wall time) so the watchdog is testable without sleeping.
+"""
+
+from abc import ABC, abstractmethod
+from collections import Counter
+from dataclasses import dataclass
+import math
+from typing import Dict, Optional
+
+from friction_drive_axis.core.actuator import ForceDac
+from friction_drive_axis.core.config import DriverConfig, SharedConfig
+from friction_drive_axis.core.errors import BackendStateError
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """One encoder sample, as the driver publishes it (SI units)."""
+
+    position_m: float       # encoder position, zero offset applied
+    velocity_m_s: float     # backward difference of consecutive samples
+    counts: int             # raw encoder counts
+    tick: int               # sample index since open (lockstep: k)
+    applied_force_n: float  # force applied over the period that ended at this sample
+
+
+class AxisBackend(ABC):
+    """
+    One positioning axis: read the encoder, write a force command.
+
+    :param shared: servo rate, DAC, force constant, encoder.
+    :param driver: force limit, watchdog and the backend's own settings.
+    """
+
+    name = 'abstract'
+
+    def __init__(self, shared: SharedConfig, driver: DriverConfig) -> None:
+        self.shared = shared
+        self.driver = driver
+        self.dac = ForceDac(shared.dac_bits, shared.current_max_a, shared.force_constant_n_per_a)
+        self.force_limit_n = min(driver.force_limit_n, self.dac.force_max_n)
+        self.watchdog_timeout_s = driver.watchdog_timeout_s
+        self.counters: Counter = Counter()
+        self.fault: Optional[str] = None
+        self.zero_offset_m = 0.0
+        self._is_open = False
+        self._enabled = False
+        self._last_command_s: Optional[float] = None
+        self._previous: Optional[Feedback] = None
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    @property
+    def is_open(self) -> bool:
+        """Tell whether the backend is open (between :meth:`open` and :meth:`close`)."""
+        return self._is_open
+
+    def open(self) -> None:  # noqa: A003 (the name python-can and files use)
+        """Connect to the axis (idempotent)."""
+        if not self._is_open:
+            self._open()
+            self._is_open = True
+
+    def close(self) -> None:
+        """Zero the output and disconnect (idempotent)."""
+        if self._is_open:
+            self._enabled = False
+            try:
+                self._stop_output()
+            finally:
+                self._close()
+                self._is_open = False
+
+    def __enter__(self) -> 'AxisBackend':
+        """Open on entering a ``with`` block."""
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        """Close on leaving a ``with`` block."""
+        self.close()
+
+    # -- enable and faults ---------------------------------------------------------------------
+    @property
+    def enabled(self) -> bool:
+        """Tell whether commands reach the actuator."""
+        return self._enabled and self.fault is None
+
+    def enable(self) -> None:
+        """
+        Let commands through; the watchdog arms at the first command after this.
+
+        :raises BackendStateError: when closed or while a fault is latched.
+        """
+        self._require_open()
+        if self.fault is not None:
+            raise BackendStateError(f'fault latched ({self.fault}): call reset_fault first')
+        self._enabled = True
+        self._last_command_s = None
+
+    def disable(self) -> None:
+        """Zero the output from the next period on."""
+        self._enabled = False
+
+    def trip(self, reason: str) -> None:
+        """Latch a fault and zero the output now."""
+        if self.fault is None:
+            self.fault = reason
+            self.counters['faults'] += 1
+        self._enabled = False
+        if self._is_open:
+            self._stop_output()
+
+    def estop(self) -> None:
+        """Emergency stop: output to zero now, fault latched."""
+        self.counters['estops'] += 1
+        self.trip('estop')
+
+    def reset_fault(self) -> None:
+        """Clear a latched fault; the axis stays disabled until :meth:`enable`."""
+        self.fault = None
+        self._enabled = False
+
+    # -- the tick ------------------------------------------------------------------------------
+    def read(self) -> Feedback:
+        """Return the feedback of the current tick."""
+        self._require_open()
+        counts, tick, applied, raw_m = self._read()
+        position = raw_m - self.zero_offset_m
+        prev = self._previous
+        if prev is not None and tick > prev.tick:
+            velocity = (position - prev.position_m) / ((tick - prev.tick) * self.shared.dt_s)
+        else:
+            velocity = prev.velocity_m_s if prev is not None else 0.0
+        fb = Feedback(position, velocity, counts, tick, applied)
+        self._previous = fb
+        return fb
+
+    def feed_watchdog(self, now_s: float) -> None:
+        """Note that a command arrived at ``now_s`` (arms the watchdog while enabled)."""
+        self._last_command_s = now_s
+
+    def check_watchdog(self, now_s: float) -> bool:
+        """Trip the watchdog if enabled and no command came for the timeout; True if tripped."""
+        last = self._last_command_s
+        if self.enabled and last is not None and now_s - last > self.watchdog_timeout_s:
+            self.counters['watchdog_trips'] += 1
+            self.trip('watchdog')
+            return True
+        return False
+
+    def write_command(self, force_n: float, now_s: float) -> float:
+        """
+        Hold a force for one period: clamp, check watchdog and enable, then write.
+
+        :param force_n: commanded force at the carriage [N].
+        :param now_s: monotonic wall time [s], for the watchdog.
+        :returns: the force actually applied after clamp and DAC quantisation [N].
+        """
+        self._require_open()
+        self.check_watchdog(now_s)
+        if not math.isfinite(force_n):
+            self.trip('non-finite command')
+            force_n = 0.0
+        lim = self.force_limit_n
+        if force_n > lim or force_n < -lim:
+            self.counters['clamped'] += 1
+            force_n = lim if force_n > 0.0 else -lim
+        if not self.enabled:
+            force_n = 0.0
+        self.counters['commands'] += 1
+        return self._write_command(force_n)
+
+    def set_zero(self) -> None:
+        """
+        Make the current encoder position read zero.
+
+        :raises BackendStateError: while enabled (the controller would see a jump).
+        """
+        self._require_open()
+        if self.enabled:
+            raise BackendStateError('disable the axis before setting the encoder zero')
+        self.zero_offset_m += self.read().position_m
+        self._previous = None
+
+    def diagnostics(self) -> Dict[str, str]:
+        """Return key/values for /diagnostics: state, fault and counters."""
+        out = {'backend': self.name, 'open': str(self._is_open), 'enabled': str(self.enabled),
+               'fault': self.fault or '', 'zero_offset_m': repr(self.zero_offset_m)}
+        out.update({k: str(v) for k, v in sorted(self.counters.items())})
+        out.update(self._diagnostics())
+        return out
+
+    def _require_open(self) -> None:
+        if not self._is_open:
+            raise BackendStateError(f'{self.name} backend is not open')
+
+    # -- what a backend implements -------------------------------------------------------------
+    @abstractmethod
+    def _open(self) -> None:
+        """Connect to the hardware."""
+
+    @abstractmethod
+    def _close(self) -> None:
+        """Disconnect from the hardware."""
+
+    @abstractmethod
+    def _read(self):
+        """Return ``(counts, tick, applied_force_n, raw_position_m)`` of the current tick."""
+
+    @abstractmethod
+    def _write_command(self, force_n: float) -> float:
+        """Write an already clamped force for one period; return the applied force [N]."""
+
+    @abstractmethod
+    def _stop_output(self) -> None:
+        """Zero the actuator output immediately (estop, watchdog, close)."""
+
+    def _diagnostics(self) -> Dict[str, str]:
+        """Backend-specific key/values (CAN counters, ...)."""
+        return {}

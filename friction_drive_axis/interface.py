@@ -1,0 +1,68 @@
+"""
+The package's ROS interface as plain data: topic and service names, types and message layouts.
+
+ROS-free on purpose: the nodes build their publishers from it and the bag analysis decodes
+recordings with it, so the two cannot drift apart. Standard message types only (an ament_python
+package cannot generate interfaces); every number on a topic is SI (REP 103). Names are relative,
+so a namespace (``/axis`` by default) puts several axes side by side.
+"""
+
+from friction_drive_axis.core.servo import STATE_FIELDS
+
+# -- topics ---------------------------------------------------------------------------------------
+#: sensor_msgs/JointState from the driver, one per servo tick: position = encoder [m],
+#: velocity = encoder backward difference [m/s], effort = force applied over the last period [N]
+JOINT_STATES = 'joint_states'
+#: sensor_msgs/JointState from the controller, exactly one per joint_states sample:
+#: effort = force command at the carriage [N]; header.stamp = stamp of the sample it answers
+JOINT_COMMAND = 'joint_command'
+#: sensor_msgs/JointState from the sequencer: position = target [m]; header.stamp = the time the
+#: target takes effect (reliable, keep-all, transient-local; published ahead of that time)
+SETPOINT = 'setpoint'
+#: sensor_msgs/JointState from the controller, one per sample, used as a stamped self-describing
+#: record: header.stamp = the joint_states sample's stamp, name = CONTROLLER_STATE_FIELDS,
+#: position = their values (SI; velocity and effort empty); PlotJuggler/Foxglove plot it by name.
+CONTROLLER_STATE = 'controller_state'
+#: std_msgs/Bool from the driver: output enabled (reliable, transient-local; on every change)
+ENABLED = 'enabled'
+#: diagnostic_msgs/DiagnosticArray from the sequencer, one per step; keys: STEP_EVENT_KEYS
+STEP_EVENTS = 'step_events'
+#: diagnostic_msgs/DiagnosticArray, absolute: every node's status at ~1 Hz
+DIAGNOSTICS = '/diagnostics'
+#: rosgraph_msgs/Clock from a lockstep driver: t_k of the tick just published (absolute)
+CLOCK = '/clock'
+
+TOPIC_TYPES = {
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    JOINT_COMMAND: 'sensor_msgs/msg/JointState',
+    SETPOINT: 'sensor_msgs/msg/JointState',
+    CONTROLLER_STATE: 'sensor_msgs/msg/JointState',
+    ENABLED: 'std_msgs/msg/Bool',
+    STEP_EVENTS: 'diagnostic_msgs/msg/DiagnosticArray',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+}
+
+# -- controller_state layout ----------------------------------------------------------------------
+#: names of the controller_state values, in order (SI units, the names carry them)
+CONTROLLER_STATE_FIELDS = STATE_FIELDS
+
+# -- step_events keys ----------------------------------------------------------------------------
+#: key/value pairs of the single DiagnosticStatus of a step event (values are strings; floats
+#: are written with repr() so they parse back exactly). Metric keys follow StepMetrics' fields.
+STEP_EVENT_KEYS = ('step_id', 'plan_id', 'size_m', 'direction', 'target_m', 'command_stamp_ns',
+                   'settle_stamp_ns', 'controller')
+
+# -- node names ----------------------------------------------------------------------------------
+DRIVER_NODE = 'axis_driver'
+CONTROLLER_NODE = 'axis_controller'
+SEQUENCER_NODE = 'step_sequencer'
+RECORDER_NODE = 'mcap_recorder'
+DEFAULT_NAMESPACE = '/axis'
+
+# -- step_events: the window and what arrived (added by the step sequencer) ----------------------
+#: further key/values of a step event: kind ('run' | 'step' | 'move'), the end of the metric
+#: window [ns] (the window is [command_stamp_ns, window_end_ns)), the samples received in it and
+#: those missing, and whether the step timed out or was cut by ~/abort
+STEP_EVENT_WINDOW_KEYS = ('kind', 'window_end_ns', 'samples', 'missing_samples', 'timed_out',
+                          'aborted')

@@ -1,0 +1,72 @@
+"""The simulate and design_report command-line tools, run in-process."""
+
+import json
+
+from friction_drive_axis.cli import design_report, simulate
+import numpy as np
+import pytest
+
+
+def run_json(capsys, argv):
+    assert simulate.main(argv + ['--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_json_output_has_config_steps_and_summary(capsys):
+    out = run_json(capsys, ['--pattern', 'reverse', '--steps', '2', '--dwell', '0.4'])
+    assert out['config']['controller'] == 'pid+imc' and out['config']['rate_hz'] == 2000.0
+    assert [s['direction'] for s in out['steps']] == [1, -1]
+    assert all(s['resolved'] for s in out['steps'])
+    assert out['summary']['median_delay_s'] < 0.03
+
+
+def test_overrides_reach_the_run(capsys):
+    out = run_json(capsys, ['--controller', 'pid', '--encoder', '1nm', '--friction', 'off',
+                            '--rate', '5000', '--steps', '1', '--step', '50e-9', '--dwell',
+                            '0.3', '--seed', '3'])
+    cfg = out['config']
+    assert (cfg['encoder_noise_std_m'], cfg['friction'], cfg['rate_hz'], cfg['seed']) == \
+        (0.167e-9, 'none', 5000.0, 3)
+    assert out['steps'][0]['size_m'] == 50e-9
+    assert out['summary']['median_delay_s'] is None  # no friction: no Delta-t
+
+
+@pytest.mark.parametrize('suffix', ['.npz', '.csv'])
+def test_out_writes_every_tick(tmp_path, capsys, suffix):
+    path = tmp_path / f'run{suffix}'
+    assert simulate.main(['--steps', '1', '--dwell', '0.25', '--no-nominal', '--out',
+                          str(path)]) == 0
+    capsys.readouterr()
+    if suffix == '.npz':
+        data = np.load(path)
+        t, y = data['t_s'], data['y_m']
+        assert 'imc_estimate_n' in data.files
+    else:
+        table = np.genfromtxt(path, delimiter=',', names=True)
+        t, y = table['t_s'], table['y_m']
+    assert len(t) == 900 and t[1] - t[0] == pytest.approx(5e-4)
+    assert y.max() > 20e-9
+
+
+def test_table_output(capsys):
+    assert simulate.main(['--steps', '1', '--dwell', '0.3']) == 0
+    out = capsys.readouterr().out
+    assert 't50 ms' in out and 'resolved' in out and 'median dt' in out
+
+
+@pytest.mark.parametrize('argv, needle', [(['--step', '0'], 'step_size_m'),
+                                          (['--config', '/nonexistent.yaml'], 'nonexistent'),
+                                          (['--dwell', '-1'], 'dwell_s')])
+def test_bad_input_is_one_sentence_and_exit_2(capsys, argv, needle):
+    assert simulate.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and err[0].startswith('simulate: ')
+
+
+def test_design_report(capsys):
+    assert design_report.main([]) == 0
+    assert 'peak Hertz pressure' in capsys.readouterr().out
+    assert design_report.main(['--json']) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert any(r['equation'] == '9' for r in rows)
+    assert design_report.main(['--config', '/nonexistent.yaml']) == 2

@@ -1,0 +1,65 @@
+"""The paper's design procedure, eqs. (1)-(9), against hand values and consistency checks."""
+
+import math
+
+from friction_drive_axis.core import design
+from friction_drive_axis.core.config import AxisConfig
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+E, NU, MU, RE, PZ = 210e9, 0.3, 0.15, 0.01, 370.0
+
+
+def test_hertz_contact_of_the_reference_design():
+    a = design.hertz_radius_m(PZ, RE, E, NU)
+    assert a == pytest.approx(0.289e-3, rel=2e-3)
+    mean, peak = design.hertz_pressures_pa(PZ, a)
+    assert peak == pytest.approx(2.12e9, rel=3e-3) and peak == 1.5 * mean
+
+
+def test_mindlin_stiffness_two_contacts_and_softening():
+    a = design.hertz_radius_m(PZ, RE, E, NU)
+    k = 2 * design.mindlin_stiffness_n_per_m(E, NU, a, 2.0)
+    assert k == pytest.approx(109.7e6, rel=2e-3)
+    assert design.mindlin_softening(0.5, MU, PZ) == pytest.approx(0.997, abs=5e-4)
+    assert design.mindlin_softening(15.0, MU, PZ) == pytest.approx(0.90, abs=5e-3)
+    assert design.mindlin_softening(MU * PZ, MU, PZ) == 0.0
+
+
+def test_shear_stress_integrates_to_the_reaction_force():
+    a = design.hertz_radius_m(PZ, RE, E, NU)
+    px = 15.0
+    a0 = design.stick_radius_m(a, px, MU, PZ)
+    total, _ = quad(lambda r: design.shear_stress_pa(r, a, a0, MU, PZ) * 2.0 * math.pi * r,
+                    0.0, a, points=[a0], limit=200)
+    assert total == pytest.approx(design.reaction_force_n(a, a0, MU, PZ), rel=1e-6)
+    assert design.reaction_force_n(a, a0, MU, PZ) == pytest.approx(px, rel=1e-9)
+
+
+def test_time_constant_dac_and_minimum_stiffness():
+    assert design.tau_sys_s(10.0, 110e6) == pytest.approx(1.894e-3, rel=1e-3)
+    assert design.dac_force_increment_n(30.0, 16) == 30.0 / 65536
+    k_min = design.minimum_stiffness_n_per_m(30.0, 16, 1e-9)
+    assert k_min == pytest.approx(30.0 / 65536 / 1e-9)
+    # eq. (9) is eq. (8) through eq. (1): the DAC increment on K_min deflects by delta_k
+    assert design.disturbance_error_m(design.dac_force_increment_n(30.0, 16), k_min) == \
+        pytest.approx(1e-9)
+
+
+def test_roller_radius_and_lead():
+    step = 2 * math.pi / 4096
+    r = design.roller_radius_for_resolution_m(25e-9, step)
+    assert r * step == pytest.approx(25e-9)
+    assert design.travel_per_revolution_m(0.01) == pytest.approx(0.0628, rel=1e-3)
+    assert design.travel_per_revolution_m(0.01, 10.0) == pytest.approx(
+        0.0628318 * math.tan(math.radians(10.0)), rel=1e-5)
+
+
+def test_report_uses_the_configured_axis():
+    rows = design.design_report(AxisConfig())
+    by_name = {r.name: r for r in rows}
+    assert by_name['tau_sys = 2 pi sqrt(M / K)'].value == pytest.approx(1.894e-3, rel=1e-3)
+    assert by_name['peak Hertz pressure'].note == 'OK'
+    assert {r.equation for r in rows} >= {str(k) for k in range(1, 10)}
+    assert all(np.isfinite(r.value) for r in rows)

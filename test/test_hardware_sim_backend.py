@@ -1,0 +1,67 @@
+"""The simulated backend: the backend contract, plus what only the simulation can show."""
+
+from backend_contract import BackendContract, contract_configs
+from friction_drive_axis.core.config import DriverConfig, SharedConfig
+from friction_drive_axis.core.errors import ConfigurationError
+from friction_drive_axis.core.plant import FrictionDrivePlant
+from friction_drive_axis.core.schema import from_flat
+from friction_drive_axis.hardware import make_backend
+from friction_drive_axis.hardware.sim_backend import SimBackend
+import pytest
+
+
+class TestSimBackendContract(BackendContract):
+
+    def make_backend(self, **driver_overrides):
+        return SimBackend(*contract_configs(**driver_overrides))
+
+
+def test_registry_builds_sim_without_python_can():
+    import sys
+    before = 'can' in sys.modules
+    backend = make_backend(SharedConfig(), DriverConfig())
+    assert isinstance(backend, SimBackend)
+    assert ('can' in sys.modules) == before
+
+
+def test_registry_rejects_unknown_backend():
+    bogus = DriverConfig()
+    object.__setattr__(bogus, 'backend', 'serial')
+    with pytest.raises(ConfigurationError, match='backend'):
+        make_backend(SharedConfig(), bogus)
+
+
+def test_backend_equals_plant_and_noise_stream_survives_reopen():
+    """Re-open, disable, fault and reset never reseed: the same draws as the bare plant."""
+    shared = SharedConfig()
+    driver = from_flat(DriverConfig, {'force_limit_n': 30.0})
+    plant = FrictionDrivePlant(driver.plant, shared)
+    backend = SimBackend(shared, driver)
+    backend.open()
+    backend.enable()
+    forces = [0.01 * ((k * 7) % 11 - 5) for k in range(400)]
+    for k, f in enumerate(forces):
+        if k == 100:
+            backend.close()
+            backend.open()
+            backend.enable()
+        if k == 200:
+            backend.estop()
+            backend.reset_fault()
+            backend.enable()
+        fb = backend.read()
+        assert fb.position_m == plant.output()
+        assert fb.counts == plant.output_counts()
+        backend.write_command(f, 0.0)
+        plant.apply(f)
+    assert backend.read().position_m == plant.output()
+
+
+def test_velocity_is_backward_difference():
+    backend = SimBackend(*contract_configs())
+    backend.open()
+    backend.enable()
+    a = backend.read()
+    backend.write_command(5.0, 0.0)
+    b = backend.read()
+    assert b.velocity_m_s == (b.position_m - a.position_m) / backend.shared.dt_s
