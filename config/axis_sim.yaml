@@ -45,6 +45,12 @@
       load:
         amplitude_n: 0.0        # periodic load ("machining"), off
         frequency_hz: 10.0
+    can:                        # backend: can (see config/axis_can_sim.yaml for every key)
+      interface: virtual        # socketcan | pcan | kvaser | slcan | virtual
+      channel: axis0
+      bitrate: 1000000
+      mode: lockstep            # lockstep | free_running (needs clock_mode realtime)
+      simulated_device: true    # the plant behind the DBC, in-process (virtual bus only)
 
 /**/axis_controller:
   ros__parameters:

@@ -12,15 +12,10 @@ from dataclasses import dataclass
 from typing import Tuple
 
 from friction_drive_axis.core.errors import ConfigurationError
-from friction_drive_axis.core.schema import param, Section, section
+from friction_drive_axis.core.schema import param, Section, section, StrTuple
 
 #: largest extended (29-bit) CAN identifier
 CAN_ID_MAX = 0x1FFFFFFF
-
-
-def signal_list(text: str) -> Tuple[str, ...]:
-    """Split a comma-separated list of signal names (``''`` is the empty list)."""
-    return tuple(name.strip() for name in text.split(',') if name.strip())
 
 
 @dataclass(frozen=True)
@@ -62,10 +57,10 @@ class CanFeedbackConfig(Section):
                                 read_only=True)
     enabled_signal: str = param('FB_ENABLED', "Output-enabled status bit ('' = none)",
                                 read_only=True)
-    fault_signals: str = param('FB_FAULT,FB_ENCODER_ERROR', 'Comma-separated status bits that '
-                               'fault the axis when set', read_only=True)
-    warning_signals: str = param('FB_CMD_TIMEOUT,FB_CMD_ERROR', 'Comma-separated status bits '
-                                 'that are counted (not a fault)', read_only=True)
+    fault_signals: StrTuple = param(StrTuple(('FB_FAULT', 'FB_ENCODER_ERROR')), 'Status bits '
+                                    'that fault the axis when set', read_only=True)
+    warning_signals: StrTuple = param(StrTuple(('FB_CMD_TIMEOUT', 'FB_CMD_ERROR')), 'Status '
+                                      'bits that are counted (not a fault)', read_only=True)
     timestamp_signal: str = param('FB_TIMESTAMP', "Unsigned wrapping device timestamp ('' = "
                                   'none)', read_only=True)
     timestamp_lsb_s: float = param(1e-6, 'One count of the device timestamp', unit='s',

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import math
 from typing import Tuple
 
-from friction_drive_axis.core.can_config import CanConfig
+from friction_drive_axis.core.can_config import CanConfig, check_can
 from friction_drive_axis.core.errors import ConfigurationError
 from friction_drive_axis.core.recorder_config import RecorderConfig
 from friction_drive_axis.core.schema import param, Section, section
@@ -330,8 +330,8 @@ def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
     """
     Cross-check the driver against the shared section.
 
-    :raises ConfigurationError: servo period not shorter than tau_sys (paper eq. 7), or a
-        force limit above what the DAC can command.
+    :raises ConfigurationError: servo period not shorter than tau_sys (paper eq. 7), a force
+        limit above what the DAC can command, or CAN settings that do not fit the clock mode.
     """
     tau = driver.plant.tau_sys_s
     if shared.dt_s >= tau:
@@ -342,6 +342,8 @@ def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
         raise ConfigurationError('force_limit_n', driver.force_limit_n,
                                  f'<= force_constant_n_per_a * current_max_a = '
                                  f'{shared.force_max_n!r} N')
+    if driver.backend == 'can':
+        check_can(shared.clock_mode, driver.can)
 
 
 def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None:
