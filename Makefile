@@ -52,7 +52,7 @@ test: venv
 	$(BIN)/python -m pytest
 
 demo: venv
-	$(BIN)/simulate --pattern updown
+	$(BIN)/bringup --campaign --localhost
 
 lint: venv
 	$(BIN)/ament_flake8 $(LINT_PATHS)

@@ -12,8 +12,14 @@ PACKAGE_NAME = 'friction_drive_axis'
 # implements an executable adds its line here; test/test_colcon_build.py reads this list.
 # ---------------------------------------------------------------------------------------------
 CONSOLE_SCRIPTS = [
+    'driver = friction_drive_axis.nodes.driver:main',
+    'controller = friction_drive_axis.nodes.controller:main',
     'simulate = friction_drive_axis.cli.simulate:main',
     'design_report = friction_drive_axis.cli.design_report:main',
+    'step_sequencer = friction_drive_axis.nodes.step_sequencer:main',
+    'bringup = friction_drive_axis.cli.bringup:main',
+    'recorder = friction_drive_axis.nodes.recorder:main',
+    'analyze_bag = friction_drive_axis.cli.analyze_bag:main',
 ]
 
 setup(

@@ -34,7 +34,7 @@
       contact_damping_n_s_per_m: 279.0
       viscous_damping_n_s_per_m: 5.0
       current_bandwidth_hz: 2000.0
-      substep_max_s: 100.0e-6
+      substep_max_s: 250.0e-6
       initial_position_m: 0.0
       seed: 1
       friction:
@@ -97,6 +97,14 @@
 /**/mcap_recorder:
   ros__parameters:
     output_dir: runs
+    bag_name: "{stamp}"             # runs/<stamp>/ (local start time YYYYmmdd_HHMMSS)
+    file_name: "{bag}_{index}.mcap"
+    compression: zstd               # none | zstd | lz4
+    chunk_size_bytes: 786432
+    flush_interval_s: 0.25          # bounds what a SIGKILL loses (~0.35 s of data)
+    max_bag_size_bytes: 0           # 0: no split
+    max_bag_duration_s: 0.0
+    queue_depth: 10000              # 5 s at 2 kHz
 
 # Not a node: the paper's design procedure (eqs. 1-9) read by `design_report`; ROS ignores it.
 /**/design_report:

@@ -1,5 +1,6 @@
 """The simulated friction drive: exact linear part, reproducibility, numerics that converge."""
 
+import functools
 import math
 
 from friction_drive_axis.core.config import AxisConfig, PlantConfig, SharedConfig
@@ -80,16 +81,42 @@ def test_same_seed_is_bit_identical_and_seeds_differ():
 
 
 def test_sub_step_convergence_in_closed_loop():
-    """Noise-free, the default sub-step (100 us) agrees with a 5 us one to 0.1 nm."""
+    """Noise-free, the default sub-step (250 us) agrees with a 5 us one to 0.02 nm."""
     plan = make_plan(step_sizes('reverse', 25e-9, 3), 0.3, start_s=0.1)
     runs = []
-    for h in (5e-6, 100e-6):
+    for h in (5e-6, PlantConfig().substep_max_s):
         cfg = with_overrides(AxisConfig(), {**NOISE_FREE, 'driver.plant.substep_max_s': h})
         runs.append(simulate(cfg, plan).x_true_m)
-    assert np.max(np.abs(runs[0] - runs[1])) < 0.1e-9
+    assert np.max(np.abs(runs[0] - runs[1])) < 0.02e-9
     assert np.ptp(runs[0]) > 20e-9  # the steps did happen
 
 
+@functools.lru_cache(maxsize=None)
+def _ring(substep):
+    """Peak-to-peak position at 1 s and at 4 s after a 2 ms push of 0.5 N, force zero after."""
+    plant = FrictionDrivePlant(from_flat(PlantConfig, {'substep_max_s': substep}),
+                               SharedConfig())
+    xs = []
+    for k in range(8000):
+        plant.apply(0.5 if k < 4 else 0.0)
+        xs.append(plant.position_m)
+    return np.ptp(xs[2000:2400]), np.ptp(xs[7600:])
+
+
+@pytest.mark.parametrize('h', [PlantConfig().substep_max_s, 100e-6])
+def test_free_carriage_rings_down_as_with_tiny_sub_steps(h):
+    """
+    A free carriage on the pre-rolling spring (~70 Hz, barely damped) must ring *down*.
+
+    Holding the friction force over a sub-step (first order) delays it by h/2, which at 100 us
+    kept a 100 nm oscillation alive indefinitely; the trapezoidal coupling does not.
+    """
+    late_ref = _ring(10e-6)
+    late = _ring(h)
+    assert late[1] < 0.25 * late[0]  # decays
+    assert late[1] == pytest.approx(late_ref[1], rel=0.2)
+
+
 def test_substep_count_follows_the_rate():
-    assert FrictionDrivePlant(PlantConfig(), SharedConfig()).substeps == 5
+    assert FrictionDrivePlant(PlantConfig(), SharedConfig()).substeps == 2
     assert FrictionDrivePlant(PlantConfig(), SharedConfig(rate_hz=10000.0)).substeps == 1

@@ -18,6 +18,7 @@ from friction_drive_axis.core.can_config import CanConfig, check_can
 from friction_drive_axis.core.errors import ConfigurationError
 from friction_drive_axis.core.recorder_config import RecorderConfig
 from friction_drive_axis.core.schema import param, Section, section
+from friction_drive_axis.core.timebase import ns_to_s
 
 ENCODER_PRESETS = {
     # name: (noise standard deviation [m], quantisation step [m])
@@ -92,7 +93,7 @@ class SharedConfig(Section):
     @property
     def dt_s(self) -> float:
         """Return the servo period in seconds, derived from :attr:`period_ns`."""
-        return self.period_ns / 1e9
+        return ns_to_s(self.period_ns)
 
     @property
     def force_max_n(self) -> float:
@@ -139,8 +140,8 @@ class PlantConfig(Section):
                                              low=0.0, high=1e6)
     current_bandwidth_hz: float = param(2000.0, 'Current-loop bandwidth', unit='Hz',
                                         low=10.0, high=1e5)
-    substep_max_s: float = param(100e-6, 'Longest plant sub-step (linear part is exact; '
-                                 'friction and load are held over a sub-step)', unit='s',
+    substep_max_s: float = param(250e-6, 'Longest plant sub-step (the linear part is exact; '
+                                 'friction enters trapezoidally, the load at mid-step)', unit='s',
                                  low=1e-7, high=1e-2)
     initial_position_m: float = param(0.0, 'Carriage position at start', unit='m',
                                       low=-10.0, high=10.0)
@@ -219,8 +220,13 @@ class ImcConfig(Section):
                             unit='s', low=0.0, high=10.0)
     limit_n: float = param(10.0, 'Clamp of the compensation force', unit='N', low=0.0,
                            high=1e4)
-    transport_delay_samples: int = param(-1, 'Samples between a command and its action; '
-                                         '-1: 0 in lockstep, 1 in realtime', low=-1, high=8)
+    model_input: str = param('applied', 'Forces that drive the model: applied = the force the '
+                             'driver reports it applied (joint_states effort), command = own '
+                             'commands delayed by transport_delay_samples',
+                             choices=('applied', 'command'))
+    transport_delay_samples: int = param(-1, 'model_input command: samples between a command '
+                                         'and its action; -1: 0 in lockstep, 1 in realtime',
+                                         low=-1, high=8)
 
 
 @dataclass(frozen=True)

@@ -26,6 +26,10 @@ class FrictionModel(ABC):
         """Advance by a displacement increment and return the new force [N]."""
 
     @abstractmethod
+    def force_after(self, dx_m: float) -> float:
+        """Return the force after a displacement increment, without advancing [N]."""
+
+    @abstractmethod
     def reset(self) -> None:
         """Return to the virgin, force-free state."""
 
@@ -40,6 +44,10 @@ class NoFriction(FrictionModel):
 
     def advance(self, dx_m: float) -> float:
         """Advance nothing: the force stays zero."""
+        return 0.0
+
+    def force_after(self, dx_m: float) -> float:
+        """Return zero."""
         return 0.0
 
     def reset(self) -> None:
@@ -81,6 +89,11 @@ class DahlFriction(FrictionModel):
 
     def advance(self, dx_m: float) -> float:
         """Advance in closed form by ``dx_m`` and return the new force."""
+        self._f = self.force_after(dx_m)
+        return self._f
+
+    def force_after(self, dx_m: float) -> float:
+        """Return the force after ``dx_m`` in closed form, without advancing."""
         if dx_m == 0.0:
             return self._f
         fr = self.rolling_resistance_n
@@ -94,8 +107,7 @@ class DahlFriction(FrictionModel):
         elif w > 0.0:
             base = w ** (1.0 - n) + (n - 1.0) * self._k * abs(dx_m)
             w = base ** (1.0 / (1.0 - n)) if base > 0.0 else 0.0  # n < 1 saturates exactly
-        self._f = s * fr * (1.0 - w)
-        return self._f
+        return s * fr * (1.0 - w)
 
     def reset(self) -> None:
         """Forget the displacement history."""

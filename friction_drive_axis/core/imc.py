@@ -3,9 +3,13 @@ The paper's Internal Model Control compensator: an acceleration-level disturbanc
 
 At sample n (plant_model.md section 5, each detail matters):
 
-* ``a_pred = (u[n-1-d] + u[n-2-d]) / (2 M_eq)`` from the *applied* (clamped, quantised) total
-  commands, d = transport delay in samples. For a rigid mass under zero-order hold this equals
-  the encoder's double difference exactly, so the modelling error of the nominal plant is zero;
+* ``a_pred = (u[n-1] + u[n-2]) / (2 M_eq)`` from the forces that *acted* over the last two
+  periods. For a rigid mass under zero-order hold this equals the encoder's double difference
+  exactly, so the modelling error of the nominal plant is zero. ``model_input: applied`` (the
+  default) takes them from the driver's report (joint_states effort: the clamped, quantised
+  force it applied over each period), which stays aligned whatever the transport delay and its
+  jitter; ``command`` takes this controller's own clamped, quantised commands delayed by the
+  transport delay d (``u[n-1-d] + u[n-2-d]``), for a backend that cannot report the force;
 * ``a_meas = (y[n] - 2 y[n-1] + y[n-2]) / Ts^2``;
 * ``eps = a_pred - a_meas`` (> 0: the axis accelerates less than the model, force is added),
   low-passed by a Butterworth filter of order 1-2;
@@ -22,6 +26,7 @@ mode (see the README).
 """
 
 from collections import deque
+from typing import Optional
 
 from friction_drive_axis.core.config import ImcConfig
 from friction_drive_axis.core.filters import butterworth_lowpass
@@ -43,7 +48,7 @@ class ImcCompensator:
     __slots__ = ('config', 'mass_eq_kg', 'delay_samples', 'enabled', '_filter', '_inv_2m',
                  '_rate', '_inv_ts2', '_warmup_samples', '_u', '_y1', '_y2', '_warmup_left',
                  'a_pred', 'a_meas', 'error_filtered', 'estimate_n', 'estimate_mean_n',
-                 'compensation_n', 'engaged', '_alpha')
+                 'compensation_n', 'engaged', '_alpha', '_use_acted', '_acted_prev')
 
     def __init__(self, config: ImcConfig, rate_hz: float, mass_eq_kg: float,
                  delay_samples: int) -> None:
@@ -54,6 +59,7 @@ class ImcCompensator:
         self._filter = butterworth_lowpass(config.order, config.cutoff_hz, rate_hz)
         self._inv_2m = 0.5 / mass_eq_kg
         self._rate = rate_hz
+        self._use_acted = config.model_input == 'applied'
         self._inv_ts2 = rate_hz * rate_hz
         self._warmup_samples = round(config.warmup_s * rate_hz)
         self._alpha = min(1.0, 1.0 / (MEAN_TIME_S * rate_hz))
@@ -70,6 +76,7 @@ class ImcCompensator:
         """
         self.config = config
         self.enabled = config.enabled
+        self._use_acted = config.model_input == 'applied'
         self._filter = butterworth_lowpass(config.order, config.cutoff_hz, self._rate)
         self._filter.reset(self.error_filtered)
         self._warmup_samples = round(config.warmup_s * self._rate)
@@ -81,6 +88,7 @@ class ImcCompensator:
     def reset(self, y: float) -> None:
         """Forget the history at a (still) measured position ``y`` and start a warm-up."""
         self._u.extend([0.0] * self._u.maxlen)
+        self._acted_prev = 0.0
         self._y1 = self._y2 = y
         self._filter.reset(0.0)
         self._warmup_left = self._warmup_samples
@@ -93,15 +101,26 @@ class ImcCompensator:
         """Tell whether the compensation is still held at zero after a reset."""
         return self._warmup_left > 0
 
-    def update(self, y: float) -> float:
+    def update(self, y: float, acted_n: Optional[float] = None) -> float:
         """
         Process the measurement of this sample and return the compensation force [N].
 
-        The caller adds it to this sample's command and then reports the applied total with
-        :meth:`record`.
+        :param y: measured position of this sample [m].
+        :param acted_n: the force that acted over the period ending at this sample, as the
+            driver reports it (joint_states effort). With ``model_input: applied`` the model
+            uses it, so a late command cannot misalign the model; without it, or with
+            ``model_input: command``, the model uses this controller's own applied commands
+            delayed by ``delay_samples``.
+
+        The caller adds the result to this sample's command and then reports the applied
+        total with :meth:`record`.
         """
-        u = self._u
-        self.a_pred = a_pred = (u[1] + u[0]) * self._inv_2m
+        if acted_n is not None and self._use_acted:
+            self.a_pred = a_pred = (acted_n + self._acted_prev) * self._inv_2m
+            self._acted_prev = acted_n
+        else:
+            u = self._u
+            self.a_pred = a_pred = (u[1] + u[0]) * self._inv_2m
         self.a_meas = a_meas = (y - 2.0 * self._y1 + self._y2) * self._inv_ts2
         self._y2, self._y1 = self._y1, y
         self.error_filtered = ef = self._filter(a_pred - a_meas)

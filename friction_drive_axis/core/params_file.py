@@ -16,7 +16,7 @@ Nested mappings flatten to dotted ROS parameter names (``imc.cutoff_hz``), as rc
 
 from pathlib import Path
 import re
-from typing import Any, Dict, Mapping, Union
+from typing import Any, Dict, IO, Mapping, Union
 
 from friction_drive_axis.core.config import AxisConfig, SharedConfig
 from friction_drive_axis.core.errors import ConfigurationError
@@ -76,10 +76,18 @@ def parse_params(tree: Mapping[str, Any], base: AxisConfig = AxisConfig()) -> Ax
     return from_flat(AxisConfig, flat, base=base)
 
 
+def load_params_tree(text: Union[str, IO[str]]) -> Dict[str, Any]:
+    """Parse parameters-file text (or a stream) into its mapping, reading numbers as rcl does."""
+    tree = yaml.load(text, Loader=_Loader) or {}
+    if not isinstance(tree, dict):
+        raise ConfigurationError('<file>', type(tree).__name__, 'a mapping of node sections')
+    return tree
+
+
 def load_params_file(path: Union[str, Path]) -> AxisConfig:
     """Load a ROS 2 parameters file; see :func:`parse_params`."""
     with open(path, encoding='utf-8') as stream:
-        return parse_params(yaml.load(stream, Loader=_Loader) or {})
+        return parse_params(load_params_tree(stream))
 
 
 def node_parameters(config: AxisConfig, node: str) -> Dict[str, Any]:

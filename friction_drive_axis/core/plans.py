@@ -18,6 +18,7 @@ from typing import Sequence, Tuple
 
 from friction_drive_axis.core.config import SequencerConfig
 from friction_drive_axis.core.errors import CommandRejectedError
+from friction_drive_axis.core.timebase import ns_to_s, s_to_ns
 
 PATTERNS = ('staircase', 'reverse', 'updown', 'custom')
 
@@ -34,7 +35,7 @@ class PlannedStep:
     @property
     def time_s(self) -> float:
         """Return the effective time of the step [s]."""
-        return self.time_ns / 1e9
+        return ns_to_s(self.time_ns)
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,7 @@ class StepPlan:
     @property
     def duration_s(self) -> float:
         """Return the time from t = 0 to the end of the last dwell [s]."""
-        return self.end_ns / 1e9
+        return ns_to_s(self.end_ns)
 
 
 def step_sizes(pattern: str, step_size_m: float, steps: int,
@@ -96,8 +97,8 @@ def make_plan(sizes: Sequence[float], dwell_s: float, start_m: float = 0.0,
     """
     if not dwell_s > 0.0:
         raise CommandRejectedError(f'dwell must be > 0 s, got {dwell_s!r}')
-    dwell_ns = round(dwell_s * 1e9)
-    t0 = round(start_s * 1e9)
+    dwell_ns = s_to_ns(dwell_s)
+    t0 = s_to_ns(start_s)
     target = start_m
     steps = []
     for k, s in enumerate(sizes):

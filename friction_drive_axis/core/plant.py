@@ -7,8 +7,10 @@ pre-rolling friction F_pr, optional load F_d). A first-order current loop follow
 
 Numerics: the linear part, in coordinates ``z = [x, v, d = q - x, dd = q' - x', i]``, is
 discretised exactly (zero-order hold, one matrix exponential at construction) over a sub-step
-``h <= substep_max_s``; friction and load are held over a sub-step and the Dahl force is then
-advanced in closed form by the sub-step's displacement. Writing positions as ``x`` plus the
+``h <= substep_max_s``; the friction force enters as the mean of its values at the start and
+the (predicted) end of the sub-step (trapezoidal, second order: holding the start value would
+undamp the pre-rolling mode), the load is held at its mid-sub-step value, and the Dahl force is
+then advanced in closed form by the sub-step's displacement. Writing positions as ``x`` plus the
 contact deflection ``d`` keeps the rigid-body motion exact (no drift of the absolute position).
 
 The tick contract, which ``simulate`` and the driver share: :meth:`output` is the encoder
@@ -90,6 +92,7 @@ class FrictionDrivePlant:
             [phi[:4, 1:].ravel(), gam[:4, 1], gam[:, 0], [phi[4, 4]]]))
         self._lsb_a = self.dac.lsb_a
         self._advance = self.friction.advance
+        self._force_after = self.friction.force_after
         self._load_a = plant.load.amplitude_n
         self._load_w = 2.0 * math.pi * plant.load.frequency_hz
         self._state = (plant.initial_position_m, 0.0, 0.0, 0.0, 0.0)
@@ -118,6 +121,7 @@ class FrictionDrivePlant:
          g0, g1, g2, g3, g4, pii) = self._coef
         cx, cv, cd, cdd, ci = g0 * i_dac, g1 * i_dac, g2 * i_dac, g3 * i_dac, g4 * i_dac
         advance = self._advance
+        force_after = self._force_after
         f_pr = self.friction.force_n
         x, v, d, dd, i = self._state
         load_a = self._load_a
@@ -131,6 +135,16 @@ class FrictionDrivePlant:
             v, d, dd = (q0 * v + q1 * d + q2 * dd + q3 * i + cv + e1 * f,
                         r0 * v + r1 * d + r2 * dd + r3 * i + cd + e2 * f,
                         s0 * v + s1 * d + s2 * dd + s3 * i + cdd + e3 * f)
+            # trapezoidal coupling: the friction force over the sub-step is the mean of its
+            # start and (predicted) end values; the linear part is linear in it, so the
+            # correction is exact for that mean. Holding the start value alone delays the
+            # force by h/2, which undamps the ~70 Hz pre-rolling mode of a free carriage.
+            df = 0.5 * (force_after(dx) - f_pr)
+            if df:
+                dx += e0 * df
+                v += e1 * df
+                d += e2 * df
+                dd += e3 * df
             i = pii * i + ci
             x += dx
             f_pr = advance(dx)

@@ -39,7 +39,7 @@ class RecorderConfig(Section):
     chunk_size_bytes: int = param(786432, 'Uncompressed size at which an MCAP chunk is closed',
                                   unit='B', low=1024, high=2**30)
     compression: str = param('zstd', 'Chunk compression', choices=COMPRESSIONS)
-    flush_interval_s: float = param(0.5, 'Longest time a message waits in memory before its '
+    flush_interval_s: float = param(0.25, 'Longest time a message waits in memory before its '
                                     'chunk is written to the file: bounds what a SIGKILL loses',
                                     unit='s', low=0.01, high=60.0)
     max_bag_size_bytes: int = param(0, 'Split to a new file when the file reaches this size '

@@ -14,6 +14,7 @@ force) from the PID integrator to the IMC, disengaging hands the IMC's mean esti
 """
 
 from dataclasses import dataclass
+from typing import Optional
 
 from friction_drive_axis.core.actuator import ForceDac
 from friction_drive_axis.core.config import (check_controller, ControllerConfig, SharedConfig,
@@ -127,12 +128,14 @@ class AxisController:
         """Engage or disengage the IMC compensation (bumpless, at the next sample)."""
         self.imc.enabled = enabled
 
-    def update(self, y: float, target_m: float) -> float:
+    def update(self, y: float, target_m: float, acted_n: Optional[float] = None) -> float:
         """
         Compute the force command for one sample.
 
         :param y: measured position of this sample [m].
         :param target_m: target position in effect at this sample [m].
+        :param acted_n: the force that acted over the period ending at this sample, as the
+            driver reports it (joint_states effort); see :meth:`ImcCompensator.update`.
         :returns: the force command [N], clamped to the DAC's full scale.
         """
         self.target_m = target_m
@@ -144,7 +147,7 @@ class AxisController:
             r, v, a = profile.update(target_m)
             ff = self._kv * v + self._ka * a
         imc = self.imc
-        comp = imc.update(y)
+        comp = imc.update(y, acted_n)
         engaged = imc.engaged
         if engaged != self._engaged:
             # hand-over between integrator and IMC, with slow means (the instantaneous values

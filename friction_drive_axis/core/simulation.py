@@ -19,6 +19,7 @@ from friction_drive_axis.core.plans import StepPlan
 from friction_drive_axis.core.plant import FrictionDrivePlant
 from friction_drive_axis.core.servo import AxisController
 from friction_drive_axis.core.setpoints import SetpointSchedule
+from friction_drive_axis.core.timebase import ns_to_s
 import numpy as np
 
 #: per-tick signals of a :class:`SimulationResult`, in file column order
@@ -90,10 +91,10 @@ def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
         target = schedule.advance(t_ns)
         if target is None:
             target = ctrl.target_m  # hold until the first set-point
-        u = ctrl.update(y, target)
+        u = ctrl.update(y, target, plant.applied_force_n)
         if delayed:
             u, pending = pending, u
-        t_s[k] = t_ns / 1e9
+        t_s[k] = ns_to_s(t_ns)
         y_m[k] = y
         target_m[k] = target
         reference_m[k] = target if profile.is_step else profile.position_m

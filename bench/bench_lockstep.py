@@ -1,0 +1,112 @@
+"""
+Lockstep speed: ticks/s of driver + controller (+ the step sequencer, when installed).
+
+Usage: ``python bench/bench_lockstep.py [--windows 5] [--no-sequencer]``. Goal: >= 3.5 k
+ticks/s with driver + controller + sequencer (issue 4).
+
+The rate is the driver's ``loop_rate_hz`` diagnostics (ticks per 1 s window; median over
+``--windows`` windows after one warm-up window), so nothing is added to the per-tick path. Also
+printed: the tick round trip (state published -> its command applied: the driver's command
+latency p50/p99) and each process's CPU per tick (``/proc/PID/stat``). Runs on a leased ROS
+domain with the loopback profile like the tests; needs ``make venv``.
+"""
+
+import argparse
+import os
+from pathlib import Path
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from typing import Dict, List
+
+from friction_drive_axis.core.params_file import dump_params_file, load_params_file
+from friction_drive_axis.core.params_file import with_overrides
+from friction_drive_axis.processes import find_executable
+from friction_drive_axis.share import config_path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
+import node_helpers as nh  # noqa: E402, I100
+from ros_harness import RosGraph  # noqa: E402
+
+NS = nh.NS
+
+
+def cpu_s(pid: int) -> float:
+    """Return user + system CPU time of a process [s]."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as stat:
+        fields = stat.read().rsplit(') ', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def measure(graph: RosGraph, diagnostics: nh.Diagnostics, procs: Dict[str, object],
+            windows: int) -> Dict[str, float]:
+    """Return the median tick rate, latency and CPU per tick over ``windows`` windows."""
+    name = f'{NS}/axis_driver'
+    diagnostics.wait(name, lambda v: v['started'] == 'True' and int(v['ticks']) > 1000, 60.0)
+    start = diagnostics.wait(name, lambda v: True, 5.0, since=time.monotonic())
+    cpu0 = {k: cpu_s(p.pid) for k, p in procs.items()}
+    rates: List[float] = []
+    p50: List[float] = []
+    p99: List[float] = []
+    for _ in range(windows):
+        values = diagnostics.wait(name, lambda v: True, 5.0, since=time.monotonic())
+        rates.append(float(values['loop_rate_hz']))
+        p50.append(float(values['latency_p50_s']))
+        p99.append(float(values['latency_p99_s']))
+    ticks = int(values['ticks']) - int(start['ticks'])
+    out = {'ticks_per_s': statistics.median(rates), 'rtt_p50_s': statistics.median(p50),
+           'rtt_p99_s': statistics.median(p99)}
+    for key, proc in procs.items():
+        out[f'cpu_us_per_tick.{key}'] = (cpu_s(proc.pid) - cpu0[key]) / max(ticks, 1) * 1e6
+    return out
+
+
+def run(with_sequencer: bool, windows: int) -> Dict[str, float]:
+    """Start the graph, measure, stop it."""
+    work = Path(tempfile.mkdtemp(prefix='bench_lockstep_'))
+    try:
+        config = with_overrides(load_params_file(config_path('axis_sim.yaml')), {
+            'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
+            # a wall-time stall of a shared machine must not fault the loop while measuring
+            'driver.watchdog_timeout_s': 5.0})
+        params = work / 'axis.yaml'
+        dump_params_file(config, params)
+        with RosGraph(work) as graph:
+            client = graph.client()
+            diagnostics = nh.Diagnostics(client)
+            procs = {'controller': graph.spawn('controller', params, namespace=NS),
+                     'driver': graph.spawn('driver', params, namespace=NS)}
+            if with_sequencer:
+                procs['sequencer'] = graph.spawn('step_sequencer', params, namespace=NS)
+            return measure(graph, diagnostics, procs, windows)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def main() -> int:
+    """Print the lockstep figures."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--windows', type=int, default=5, help='1 s windows measured')
+    parser.add_argument('--no-sequencer', action='store_true')
+    args = parser.parse_args()
+    cases = [('driver + controller', False)]
+    try:
+        find_executable('step_sequencer')
+        if not args.no_sequencer:
+            cases.append(('driver + controller + sequencer', True))
+    except FileNotFoundError:
+        print('(no step_sequencer executable: measuring driver + controller only)')
+    for label, with_sequencer in cases:
+        figures = run(with_sequencer, args.windows)
+        cpu = ', '.join(f'{k.split(".", 1)[1]} {v:.0f}' for k, v in figures.items()
+                        if k.startswith('cpu_us_per_tick.'))
+        print(f'{label}: {figures["ticks_per_s"]:.0f} ticks/s (goal >= 3500); tick round trip '
+              f'p50 {figures["rtt_p50_s"] * 1e3:.3f} ms, p99 {figures["rtt_p99_s"] * 1e3:.3f} '
+              f'ms; CPU per tick [us]: {cpu}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

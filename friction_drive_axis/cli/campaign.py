@@ -1,0 +1,308 @@
+"""
+``bringup --campaign``: the paper's step campaign on the simulated axis, end to end.
+
+Driver (sim, lockstep), controller, step sequencer and recorder run as separate processes; the
+campaign drives them through their services, as a user would with ``ros2 service call`` and
+``ros2 param set``: steps of 25 nm and 50 nm, ``updown`` (like the paper's figs. 14/15) and
+``reverse``, first with PID alone, then with PID + IMC (switched with the controller's
+``~/set_imc``). Everything goes to ``<out>/<timestamp>/campaign.mcap``; then the bag is analysed
+(the same code as ``analyze_bag``) into ``report.html``, the PNG figures and ``metrics.json``,
+and the terminal shows the delay the IMC removed per case.
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+import re
+import shutil
+import sys
+import tempfile
+import threading
+import time
+from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray
+from friction_drive_axis.bag.figures import figures
+from friction_drive_axis.bag.recorded import load_run
+from friction_drive_axis.bag.report import png_bytes, report_data, write_html
+from friction_drive_axis.bag.steps import analyse_run, Analysis
+from friction_drive_axis.bag.timing import loop_timing
+from friction_drive_axis.cli.common import dump_json, EXIT_FAILURE, EXIT_OK, fail, load_config
+from friction_drive_axis.core.config import AxisConfig
+from friction_drive_axis.core.errors import AxisError
+from friction_drive_axis.core.metrics import summarize
+from friction_drive_axis.core.params_file import dump_params_file, with_overrides
+from friction_drive_axis.core.plans import step_sizes
+from friction_drive_axis.core.step_report import parse_step_event
+from friction_drive_axis.interface import (CONTROLLER_NODE, DRIVER_NODE, RECORDER_NODE,
+                                           SEQUENCER_NODE, STEP_EVENTS)
+from friction_drive_axis.nodes.graph_client import GraphClient
+from friction_drive_axis.nodes.qos import STEP_EVENTS_QOS
+from std_srvs.srv import SetBool, Trigger
+
+BAG_FILE = 'campaign.mcap'
+CONTROLLERS = ('pid', 'pid+imc')
+#: wall-time allowance per simulated second of a run (lockstep runs at ~1-2x real time)
+WALL_PER_SIM_S = 6.0
+#: extra wall time allowed per run [s]
+RUN_MARGIN_S = 30.0
+
+
+@dataclass(frozen=True)
+class CampaignRun:
+    """One plan of the campaign."""
+
+    controller: str
+    pattern: str
+    size_m: float
+    steps: int
+    dwell_s: float
+
+    @property
+    def step_count(self) -> int:
+        """Return the number of steps the sequencer runs (updown: up, then as many down)."""
+        return 2 * self.steps if self.pattern == 'updown' else self.steps
+
+    @property
+    def label(self) -> str:
+        """Return a short name, e.g. ``pid 25 nm updown``."""
+        return f'{self.controller} {self.size_m * 1e9:g} nm {self.pattern}'
+
+
+def campaign_runs(sizes_m: Sequence[float], patterns: Sequence[str], steps: int,
+                  dwell_s: float) -> List[CampaignRun]:
+    """Return the runs: every size and pattern with PID alone, then again with PID + IMC."""
+    return [CampaignRun(c, p, s, steps, dwell_s)
+            for c in CONTROLLERS for s in sizes_m for p in patterns]
+
+
+def campaign_config(base: AxisConfig, out_dir: Path, bag_name: str) -> AxisConfig:
+    """Return the parameters of a campaign: lockstep sim axis, recorder into the run folder."""
+    return with_overrides(base, {
+        'shared.clock_mode': 'lockstep',
+        'driver.backend': 'sim',
+        # lockstep sim time stops while a process is descheduled: a 2-core host can stall one
+        # for more than the default 0.1 s, which would (correctly) fault a real axis
+        'driver.watchdog_timeout_s': max(base.driver.watchdog_timeout_s, 1.0),
+        'recorder.output_dir': str(out_dir),
+        'recorder.bag_name': bag_name,
+        'recorder.file_name': BAG_FILE,
+    })
+
+
+def prepare(base: AxisConfig, out_root: Path, work_dir: Path) -> Tuple[Path, Path]:
+    """
+    Choose ``<out_root>/<timestamp>/`` (the recorder creates it) and write the parameters file.
+
+    :param work_dir: where the parameters file goes until the run folder exists.
+    :returns: (run folder, parameters file).
+    """
+    stamp = time.strftime('%Y%m%d_%H%M%S')
+    run_dir = out_root / stamp
+    suffix = 1
+    while run_dir.exists():
+        run_dir = out_root / f'{stamp}_{suffix}'
+        suffix += 1
+    out_root.mkdir(parents=True, exist_ok=True)
+    params = work_dir / 'params.yaml'
+    dump_params_file(campaign_config(base, out_root, run_dir.name), params)
+    return run_dir, params
+
+
+class CampaignJob:
+    """
+    The campaign as a ``bringup`` job: runs every plan through the nodes' services.
+
+    :param runs: the plans, in order.
+    :param namespace: namespace of the nodes.
+    :param say: prints one progress line.
+    """
+
+    def __init__(self, runs: Sequence[CampaignRun], namespace: str,
+                 say: Callable[[str], None]) -> None:
+        self.runs = list(runs)
+        self.ns = namespace.rstrip('/')
+        self.say = say
+        #: plan id the sequencer gave each run
+        self.plan_ids: Dict[int, CampaignRun] = {}
+
+    def _name(self, node: str, service: str = '') -> str:
+        return f'{self.ns}/{node}' + (f'/{service}' if service else '')
+
+    def __call__(self, group, stop: threading.Event) -> int:
+        """Run the campaign; return the exit code (0 when every plan completed)."""
+        client = GraphClient(int(group.env['ROS_DOMAIN_ID']), 'campaign')
+        try:
+            return self._run(client, stop)
+        except (TimeoutError, RuntimeError, ValueError) as err:
+            self.say(f'campaign failed: {err}')
+            return EXIT_FAILURE
+        finally:
+            client.close()
+
+    def _run(self, client: GraphClient, stop: threading.Event) -> int:
+        events: List[DiagnosticArray] = []
+        client.node.create_subscription(DiagnosticArray, self._name(STEP_EVENTS), events.append,
+                                        STEP_EVENTS_QOS)
+        for node, service, srv in ((SEQUENCER_NODE, 'run', Trigger),
+                                   (CONTROLLER_NODE, 'set_imc', SetBool),
+                                   (DRIVER_NODE, 'enable', SetBool),
+                                   (RECORDER_NODE, 'stop', Trigger)):
+            client.wait_for_service(srv, self._name(node, service), timeout_s=60.0)
+        self._check(client.call_service(SetBool, self._name(DRIVER_NODE, 'enable'),
+                                        SetBool.Request(data=True)), 'enable the driver')
+        seen = 0
+        for index, run in enumerate(self.runs, 1):
+            if stop.is_set():
+                return EXIT_FAILURE
+            self._check(client.call_service(
+                SetBool, self._name(CONTROLLER_NODE, 'set_imc'),
+                SetBool.Request(data=run.controller == 'pid+imc')), 'switch the IMC')
+            results = client.set_parameters(self._name(SEQUENCER_NODE), {
+                'pattern': run.pattern, 'step_size_m': run.size_m, 'steps': run.steps,
+                'dwell_s': run.dwell_s})
+            for r in results:
+                if not r.successful:
+                    raise RuntimeError(f'the sequencer refused the plan: {r.reason}')
+            reply = self._check(client.call_service(Trigger, self._name(SEQUENCER_NODE, 'run'),
+                                                    Trigger.Request()), 'start the plan')
+            match = re.search(r'plan (\d+)', reply.message)
+            plan_id = int(match.group(1)) if match else -1
+            self.plan_ids[plan_id] = run
+            self.say(f'run {index}/{len(self.runs)}: {run.label}, {run.step_count} steps '
+                     f'({reply.message})')
+            timeout = run.step_count * run.dwell_s * WALL_PER_SIM_S + RUN_MARGIN_S
+            deadline = time.monotonic() + timeout
+            done = 0
+            while done < run.step_count:
+                if stop.is_set() or time.monotonic() > deadline:
+                    raise RuntimeError(f'{run.label}: {done} of {run.step_count} steps reported '
+                                       f'within {timeout:.0f} s')
+                client.spin_until(lambda: len(events) > seen, 0.2)
+                while seen < len(events):
+                    status = events[seen].status[0]
+                    report = parse_step_event({kv.key: kv.value for kv in status.values})
+                    seen += 1
+                    if report.plan_id == plan_id:
+                        done += 1
+                        self.say(f'  {run.label} step {done}/{run.step_count}: '
+                                 f'{events[seen - 1].status[0].message}')
+        reply = self._check(client.call_service(Trigger, self._name(RECORDER_NODE, 'stop'),
+                                                Trigger.Request()), 'close the bag')
+        self.say(f'recorder: {reply.message}')
+        return EXIT_OK
+
+    @staticmethod
+    def _check(response, what: str):
+        if not response.success:
+            raise RuntimeError(f'could not {what}: {response.message}')
+        return response
+
+
+def case_table(analysis: Analysis, plan_runs: Dict[int, CampaignRun]) -> List[Dict[str, object]]:
+    """
+    Return per case (size, pattern) the median Delta-t of PID and of PID + IMC.
+
+    :param analysis: the analysed campaign bag.
+    :param plan_runs: plan id -> the campaign run it was.
+    """
+    by_case: Dict[Tuple[float, str], Dict[str, List]] = {}
+    for step in analysis.steps:
+        run = plan_runs.get(step.plan_id)
+        if run is None:
+            continue
+        by_case.setdefault((run.size_m, run.pattern), {}).setdefault(
+            run.controller, []).append(step.metrics)
+    rows = []
+    for (size, pattern), per in sorted(by_case.items()):
+        pid = summarize(per.get('pid', []))['median_delay_s']
+        imc = summarize(per.get('pid+imc', []))['median_delay_s']
+        rows.append({'size_m': size, 'pattern': pattern, 'pid_median_delay_s': pid,
+                     'imc_median_delay_s': imc, 'delay_removed_fraction': 1.0 - imc / pid
+                     if pid and math.isfinite(pid) else math.nan,
+                     'imc_resolved_fraction': summarize(per.get('pid+imc', []))[
+                         'resolved_fraction']})
+    return rows
+
+
+def format_cases(rows: Sequence[Dict[str, object]], overall: float) -> str:
+    """Render the per-case table in nm and ms."""
+    lines = [f'{"case":>16} | {"PID dt ms":>9} | {"PID+IMC dt ms":>13} | {"removed":>7} | '
+             'IMC resolved']
+    for r in rows:
+        lines.append(f'{r["size_m"] * 1e9:>5.0f} nm {r["pattern"]:>7} | '
+                     f'{r["pid_median_delay_s"] * 1e3:>9.1f} | '
+                     f'{r["imc_median_delay_s"] * 1e3:>13.1f} | '
+                     f'{r["delay_removed_fraction"] * 100:>6.1f}% | '
+                     f'{r["imc_resolved_fraction"] * 100:>5.0f} %')
+    lines.append(f'IMC removes {overall * 100:.1f} % of the median pre-rolling delay of PID '
+                 '(all steps)')
+    return '\n'.join(lines)
+
+
+def write_report(run_dir: Path, plan_runs: Dict[int, CampaignRun],
+                 out: Optional[TextIO] = None) -> Dict[str, object]:
+    """
+    Analyse ``run_dir``'s bag; write report.html, the figures and metrics.json into it.
+
+    :returns: the metrics written to metrics.json.
+    """
+    analysis = analyse_run(load_run(run_dir))
+    timing = loop_timing(analysis.run)
+    images = {stem: png_bytes(fig)
+              for stem, fig in figures(analysis, timing, run_dir.name, None).items()}
+    for stem, data in images.items():
+        (run_dir / f'{stem}.png').write_bytes(data)
+    write_html(run_dir / 'report.html', analysis, timing, images)
+    data = report_data(analysis, timing)
+    rows = case_table(analysis, plan_runs)
+    plans = {str(k): v.label for k, v in plan_runs.items()}
+    data['campaign'] = {'cases': rows, 'plans': plans}
+    (run_dir / 'metrics.json').write_text(dump_json(data) + '\n', encoding='utf-8')
+    if out is not None:
+        out.write(format_cases(rows, analysis.delay_removed_fraction()) + '\n')
+    return data
+
+
+def run_campaign(args, out: TextIO = sys.stdout) -> int:
+    """
+    Prepare the run folder, bring the nodes up with the campaign as job, then report.
+
+    :param args: ``bringup``'s parsed arguments (``--campaign`` and its options).
+    :returns: the exit code: 0 when every plan ran and the report was written.
+    """
+    from friction_drive_axis.cli.bringup import bring_up, PROG
+    try:
+        base = load_config(args.params)
+        sizes = [float(s) for s in args.sizes.split(',') if s.strip()]
+        patterns = [p.strip() for p in args.patterns.split(',') if p.strip()]
+        runs = campaign_runs(sizes, patterns, args.steps, args.dwell)
+        for run in runs:  # refuse a bad plan before anything starts
+            step_sizes(run.pattern, run.size_m, run.steps)
+    except (AxisError, OSError, ValueError) as err:
+        return fail(PROG, f'cannot run the campaign: {err}')
+    work_dir = Path(tempfile.mkdtemp(prefix='campaign-'))
+    run_dir, params = prepare(base, Path(args.out), work_dir)
+    args.params = str(params)
+    args.record = True
+    started = time.monotonic()
+
+    def say(line: str) -> None:
+        out.write(f'[campaign] {line}\n')
+        out.flush()
+    say(f'{len(runs)} runs into {run_dir}')
+    job = CampaignJob(runs, args.namespace, say)
+    code = bring_up(args, job=job, out=out)
+    if code != EXIT_OK:
+        say(f'stopped with exit code {code}; partial data in {run_dir}')
+        return code
+    shutil.move(str(params), run_dir / 'params.yaml')
+    shutil.rmtree(work_dir, ignore_errors=True)
+    say('analysing the bag ...')
+    try:
+        write_report(run_dir, job.plan_ids, out)
+    except (AxisError, OSError) as err:
+        return fail(PROG, f'cannot analyse {run_dir}: {err}', EXIT_FAILURE)
+    say(f'report: {run_dir / "report.html"}, metrics: {run_dir / "metrics.json"} '
+        f'({time.monotonic() - started:.0f} s)')
+    return EXIT_OK

@@ -1,0 +1,129 @@
+"""
+ROS parameters generated from the core's configuration schema.
+
+A node owns the shared section (``rate_hz``, ``encoder.preset``, ...) plus its own section
+(``pid.kp_n_per_m``, ...). Every leaf is declared with a ``ParameterDescriptor``: description
+with unit, ``floating_point_range`` / ``integer_range`` from the schema (rclpy enforces them),
+allowed strings in ``additional_constraints``, ``read_only`` where the schema says so.
+
+Live changes are validated in the on-set callback by the same core code that validates a
+parameters file (type, range, cross-field rules such as the IMC cut-off below a quarter of the
+servo rate); a rejection carries the core's reason. Accepted changes are handed to the node in
+the post-set callback as a new, validated configuration; the node applies it at a sample
+boundary.
+"""
+
+from typing import Any, Callable, Dict, List, Optional, Tuple, Type
+
+from friction_drive_axis.core.config import SharedConfig
+from friction_drive_axis.core.errors import ConfigurationError
+from friction_drive_axis.core.schema import from_flat, LeafInfo, leaves, Section, StrTuple
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+_TYPES = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
+          bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING,
+          tuple: ParameterType.PARAMETER_DOUBLE_ARRAY,
+          StrTuple: ParameterType.PARAMETER_STRING_ARRAY}
+_ARRAYS = {tuple: Parameter.Type.DOUBLE_ARRAY, StrTuple: Parameter.Type.STRING_ARRAY}
+
+Check = Callable[[SharedConfig, Section], None]
+
+
+def descriptor(leaf: LeafInfo) -> ParameterDescriptor:
+    """Return the ParameterDescriptor of one schema leaf."""
+    spec = leaf.spec
+    text = spec.description + (f' [{spec.unit}]' if spec.unit else '')
+    d = ParameterDescriptor(name=leaf.name, type=_TYPES[leaf.value_type], description=text,
+                            read_only=spec.read_only)
+    if spec.choices is not None:
+        d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    elif spec.low is not None and spec.high is not None:
+        if leaf.value_type is float:
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+        elif leaf.value_type is int:
+            d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                            step=1)]
+        else:
+            d.additional_constraints = f'each element in [{spec.low!r}, {spec.high!r}]'
+    return d
+
+
+class NodeConfig:
+    """
+    The shared section and one node section, declared as parameters and kept validated.
+
+    :param node: the node to declare on.
+    :param section: the node's own section class (e.g. ``ControllerConfig``).
+    :param check: cross-field rule over (shared, section), raising ConfigurationError.
+    """
+
+    def __init__(self, node: Node, section: Type[Section], check: Optional[Check] = None
+                 ) -> None:
+        self._node = node
+        self._section_cls = section
+        self._check = check
+        self._shared_leaves = list(leaves(SharedConfig))
+        self._own_leaves = list(leaves(section))
+        self._names = {leaf.name for leaf in self._shared_leaves + self._own_leaves}
+        self._listeners: List[Callable[[SharedConfig, Section], None]] = []
+        for leaf in self._shared_leaves + self._own_leaves:
+            default: Any = list(leaf.default) if leaf.value_type in _ARRAYS else leaf.default
+            if leaf.value_type in _ARRAYS and not default:
+                default = _ARRAYS[leaf.value_type]
+            node.declare_parameter(leaf.name, default, descriptor(leaf))
+        self.shared, self.section = self._build({})
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+
+    def _current(self, leaf: LeafInfo) -> Any:
+        try:
+            value = self._node.get_parameter(leaf.name).value
+        except ParameterUninitializedException:  # an array declared empty, by type only
+            value = None
+        if leaf.value_type in _ARRAYS:
+            return tuple(value) if value is not None else ()
+        return value
+
+    def _build(self, changes: Dict[str, Any]) -> Tuple[SharedConfig, Section]:
+        def values(group: List[LeafInfo]) -> Dict[str, Any]:
+            out = {}
+            for leaf in group:
+                v = changes[leaf.name] if leaf.name in changes else self._current(leaf)
+                out[leaf.name] = tuple(v) if leaf.value_type in _ARRAYS and v is not None else v
+            return out
+        shared = from_flat(SharedConfig, values(self._shared_leaves))
+        own = from_flat(self._section_cls, values(self._own_leaves))
+        if self._check is not None:
+            self._check(shared, own)
+        return shared, own
+
+    def _on_set(self, params: List[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in self._names}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            self._build(changes)
+        except ConfigurationError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params: List[Parameter]) -> None:
+        if not any(p.name in self._names for p in params):
+            return
+        self.shared, self.section = self._build({})
+        for listener in self._listeners:
+            listener(self.shared, self.section)
+
+    def on_change(self, listener: Callable[[SharedConfig, Section], None]) -> None:
+        """Call ``listener(shared, section)`` after every accepted change."""
+        self._listeners.append(listener)
+
+    def parameter_values(self) -> Dict[str, Any]:
+        """Return every owned parameter's current value (for records and diagnostics)."""
+        return {leaf.name: self._current(leaf)
+                for leaf in self._shared_leaves + self._own_leaves}

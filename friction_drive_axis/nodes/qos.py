@@ -1,0 +1,69 @@
+"""
+The QoS profiles of the axis topics: one place, so publishers and subscribers always match.
+
+Why these choices (2 kHz servo loop, Fast DDS):
+
+* ``joint_states`` / ``joint_command`` (:data:`LOOP_QOS`): reliable, volatile, keep-last
+  :data:`LOOP_DEPTH` = 1000 samples (0.5 s at 2 kHz). A reliable keep-last-10 queue loses samples
+  when a reader stalls for more than 5 ms (the writer's history overwrites what the reader has
+  not acknowledged); 1000 samples ride out any stall shorter than the driver's watchdog and the
+  controller's stale timeout, beyond which the loop is faulted anyway. Keep-all is not used on
+  the writer side: a reliable keep-all writer *blocks* when a reader stops acknowledging, which
+  would stall the driver's servo cycle on a dead subscriber. In lockstep only one sample is in
+  flight per tick, so the depth costs nothing there.
+* ``setpoint`` (:data:`SETPOINT_QOS`): reliable, keep-all, transient-local. Set-points are few,
+  published ahead of their effective time, and none may be lost; a controller started (or
+  restarted) after the sequencer still receives the plan.
+* ``enabled`` (:data:`ENABLED_QOS`): reliable, transient-local, depth 1: a latched state, so a
+  late joiner learns whether the output is enabled at once.
+* ``controller_state`` (:data:`RECORD_QOS`): reliable keep-last 1000, like the loop topics, so a
+  recorder with a deep queue gets every sample.
+* ``/clock`` (:data:`CLOCK_QOS`): reliable keep-last 100 on the writer; it matches both the
+  best-effort depth-1 readers of rclpy's and rclcpp's ``use_sim_time`` and a reliable recorder.
+* ``step_events`` (:data:`STEP_EVENTS_QOS`): reliable, transient-local, keep-last 1000: a late
+  joiner (a recorder, the campaign client) still gets every event of a run.
+* ``/diagnostics`` (:data:`DIAGNOSTICS_QOS`): reliable keep-last 10, as diagnostic_updater does.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: history depth of the per-tick topics: 0.5 s at 2 kHz
+LOOP_DEPTH = 1000
+
+#: joint_states and joint_command (see the module docstring)
+LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+#: controller_state: every sample, for recorders
+RECORD_QOS = LOOP_QOS
+
+#: setpoint: nothing lost, late joiners get the plan
+SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: enabled: a latched state
+ENABLED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: /clock from a lockstep driver
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+#: step_events: every event kept for late joiners (a recorder, an analysis client)
+STEP_EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: /diagnostics
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+#: a reader that must see every sample of a loop topic (tests, benches, recorders)
+DEEP_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)

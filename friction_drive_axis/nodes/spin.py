@@ -1,0 +1,91 @@
+"""
+Spinning a servo node on the EventsExecutor without its traps.
+
+``rclpy.experimental.EventsExecutor`` costs ~5x less CPU per callback than the
+SingleThreadedExecutor and has far smaller timer maxima, which the 2 kHz loop needs. Its traps
+(see ros_on_this_machine.md): ``spin()`` without a timeout can busy-loop and ignore SIGTERM, and
+the process segfaults at exit with the SHM transport unless ``executor.shutdown()`` runs first.
+:func:`spin_node` avoids both: it spins in slices of at most ``slice_s`` from a loop that checks
+``rclpy.ok()``, and always shuts the executor down before the node is destroyed.
+"""
+
+import signal
+from typing import Callable, Optional
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+try:  # Jazzy ships it as experimental; fall back if a build lacks it
+    from rclpy.experimental import EventsExecutor
+except ImportError:  # pragma: no cover - depends on the rclpy build
+    EventsExecutor = None
+
+#: longest time one spin call blocks before the loop re-checks rclpy.ok() [s]
+SLICE_S = 0.2
+
+
+def make_executor():
+    """Return an EventsExecutor (or a SingleThreadedExecutor where it is missing)."""
+    return EventsExecutor() if EventsExecutor is not None else SingleThreadedExecutor()
+
+
+def spin_executor(executor, slice_s: float = SLICE_S) -> None:
+    """
+    Spin until :func:`request_stop` (SIGINT/SIGTERM) or until the context shuts down.
+
+    All events are processed inside the executor (``spin_until_future_complete`` on a future
+    that :func:`request_stop` completes), so no Python loop runs per callback; the slice only
+    bounds how long a stop request can go unnoticed.
+    """
+    while rclpy.ok() and not _STOP:
+        # a fresh future per slice: done-callbacks never pile up on one future
+        _CURRENT[0] = Future()
+        executor.spin_until_future_complete(_CURRENT[0], timeout_sec=slice_s)
+
+
+_STOP: list = []
+_CURRENT = [Future()]
+
+
+def request_stop(*_args) -> None:
+    """Make :func:`spin_executor` return (a signal handler: ``(signum, frame)`` ignored)."""
+    _STOP.append(True)
+    if not _CURRENT[0].done():
+        _CURRENT[0].set_result(True)
+
+
+def spin_node(factory: Callable[[], Node], args: Optional[list] = None) -> int:
+    """
+    Run one node the Jazzy way: init, build, spin, and always clean up.
+
+    SIGINT and SIGTERM stop the spinning first; only then are the executor, the node and the
+    context shut down, in that order. (With rclpy's own signal handler the context shuts down
+    while a callback may still publish, which raises "publisher's context is invalid".)
+
+    :param factory: builds the node (after ``rclpy.init``).
+    :param args: command-line arguments (``sys.argv`` when None).
+    :returns: process exit code (0).
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    executor = None
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        spin_executor(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0

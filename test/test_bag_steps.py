@@ -1,0 +1,153 @@
+"""Steps of a recorded run: from events or set-points, metrics recomputed, Delta-t, time bases."""
+
+import math
+from pathlib import Path
+
+from friction_drive_axis.bag.reader import BagReader
+from friction_drive_axis.bag.recorded import load_run
+from friction_drive_axis.bag.recording import Recording
+from friction_drive_axis.bag.rosbag2_yaml import QosProfile
+from friction_drive_axis.bag.simulated import write_simulated_bag
+from friction_drive_axis.bag.steps import analyse_run, COMPARED_FIELDS, segments
+from friction_drive_axis.core.errors import BagError
+from friction_drive_axis.core.params_file import load_params_file
+from friction_drive_axis.core.plans import make_plan, PlannedStep, StepPlan
+from friction_drive_axis.core.recorder_config import RecorderConfig
+from friction_drive_axis.core.sequencing import StepSequencer
+from friction_drive_axis.core.simulation import simulate
+from friction_drive_axis.core.study import run_case, with_controller
+import numpy as np
+import pytest
+
+CONFIG = load_params_file(Path(__file__).resolve().parent.parent / 'config' / 'axis_sim.yaml')
+SIZES = (25e-9, 25e-9, -25e-9, 25e-9)
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp('bags')
+    plan = make_plan(SIZES, 0.3, start_s=0.2)
+    out = {}
+    for controller in ('pid', 'pid+imc'):
+        path = root / controller.replace('+', '_')
+        write_simulated_bag(path, CONFIG, plan, controller)
+        out[controller] = load_run(path)
+    return plan, out
+
+
+def same(a, b):
+    return all((getattr(a, n) == getattr(b, n)) or (
+        isinstance(getattr(a, n), float) and math.isnan(getattr(a, n))
+        and math.isnan(getattr(b, n))) for n in COMPARED_FIELDS)
+
+
+def test_recomputed_metrics_equal_the_live_ones(bags):
+    _, runs = bags
+    for controller, run in runs.items():
+        analysis = analyse_run(run, nominal=False)
+        assert analysis.source == 'step_events'
+        assert [s.controller for s in analysis.steps] == [controller] * len(SIZES)
+        assert all(s.live is not None and not s.mismatches() for s in analysis.steps)
+        assert [s.metrics.index for s in analysis.steps] == [0, 1, 2, 3]
+        assert analysis.steps[2].metrics.first_after_reversal
+
+
+def test_steps_from_setpoints_give_the_same_windows_and_metrics(bags):
+    _, runs = bags
+    for controller, run in runs.items():
+        live = analyse_run(run, nominal=False).steps
+        found = analyse_run(run, ignore_events=True, nominal=False)
+        assert found.source == 'setpoints'
+        assert [(s.time_ns, s.window_end_ns, s.size_m, s.target_m, s.kind, s.controller)
+                for s in found.steps] == [(s.time_ns, s.window_end_ns, s.size_m, s.target_m,
+                                           'run', controller) for s in live]
+        for a, b in zip(found.steps, live):
+            assert same(a.metrics, b.live)
+
+
+def test_delta_t_equals_simulate(bags):
+    plan, runs = bags
+    for controller, run in runs.items():
+        expected = [m.delay_s for m in run_case(CONFIG, plan, controller).metrics]
+        got = [s.metrics.delay_s for s in analyse_run(run).steps]
+        # simulate, the sequencer and the analysis of a bag all time samples with ns_to_s
+        np.testing.assert_array_equal(got, expected)  # bit for bit, nan where undefined
+        assert sum(math.isfinite(d) for d in got) >= (4 if controller == 'pid+imc' else 2)
+    pid = analyse_run(runs['pid']).summaries()['pid']['median_delay_s']
+    imc = analyse_run(runs['pid+imc']).summaries()['pid+imc']['median_delay_s']
+    assert imc < 0.2 * pid
+
+
+def test_single_step_window_replays_the_sequencer(tmp_path):
+    """A ~/step_forward from the held position: the core sequencer against the set-points."""
+    cfg = with_controller(CONFIG, 'pid+imc')
+    period = cfg.shared.period_ns
+    seq = StepSequencer(cfg.shared, cfg.sequencer)
+    start_ns = 200_000_000 - seq.lead_ns  # the request: the step lands at 0.2 s
+    pre = simulate(cfg, make_plan([25e-9], 1.0, start_s=0.2))  # the held position before
+    ticks = np.arange(pre.ticks) * period
+    hold = np.mean(pre.y_m[(ticks > start_ns - 10_000_000) & (ticks <= start_ns)])
+    step = PlannedStep(0, 200_000_000, 25e-9, hold + 25e-9)
+    plan = StepPlan(hold, 1_000_000_000, (step,))
+    run = simulate(cfg, plan)
+    reports = []
+    for k in range(run.ticks):
+        t = k * period
+        for action in seq.on_sample(t, float(run.y_m[k])):
+            if type(action).__name__ == 'StepReport':
+                reports.append(action)
+        if t == start_ns:
+            started, _ = seq.start_step(+1)
+            assert started.first_stamp_ns == step.time_ns
+    (report,) = reports
+    assert report.target_m == step.target_m and report.size_m == 25e-9
+    write_simulated_bag(tmp_path / 'single', cfg, plan, 'pid+imc', events=False)
+    found = analyse_run(load_run(tmp_path / 'single'), nominal=False)
+    (got,) = found.steps
+    assert found.source == 'setpoints' and got.kind == 'step' and got.size_m == 25e-9
+    assert got.window_end_ns == report.window_end_ns < step.time_ns + 1_000_000_000
+    assert same(got.metrics, report.metrics)
+
+
+def test_time_base_restart_splits_the_recording(tmp_path, bags):
+    """Two runs of the driver in one bag (its stamps restart at 0): steps stay apart."""
+    plan, _ = bags
+    parts = []
+    for controller in ('pid', 'pid+imc'):
+        path = tmp_path / controller.replace('+', '_')
+        write_simulated_bag(path, CONFIG, plan, controller)
+        parts.append(path)
+    rec = Recording(tmp_path / 'merged', RecorderConfig())
+    offset = 0
+    for path in parts:
+        with BagReader(path) as reader:
+            last = 0
+            for topic, log, _, data in reader.messages():
+                state = rec.topics.get(topic.name) or rec.add_topic(topic.name, topic.type_name,
+                                                                    [QosProfile()])
+                rec.write(state, data, log + offset)
+                last = log
+            for name, data in reader.metadata:
+                if name != 'rosbag2' and offset == 0:
+                    rec.add_metadata(name, data)
+        offset += last + 10**9
+    rec.close()
+    run = load_run(tmp_path / 'merged')
+    assert len(segments(run.joint_states.stamp_ns)) == 2
+    analysis = analyse_run(run, nominal=False)
+    assert [s.segment for s in analysis.steps] == [0] * 4 + [1] * 4
+    assert [s.controller for s in analysis.steps] == ['pid'] * 4 + ['pid+imc'] * 4
+    assert all(not s.mismatches() for s in analysis.steps)
+    again = analyse_run(run, ignore_events=True, nominal=False)
+    assert [s.controller for s in again.steps] == ['pid'] * 4 + ['pid+imc'] * 4
+    assert all(same(a.metrics, b.live) for a, b in zip(again.steps, analysis.steps))
+
+
+def test_runs_without_configuration_or_samples_are_refused(bags):
+    _, runs = bags
+    run = runs['pid']
+    with pytest.raises(BagError, match='no usable configuration'):
+        analyse_run(type(run)(**{**run.__dict__, 'config': None}))
+    empty = run.joint_states.__class__.empty(('position', 'velocity', 'effort'))
+    with pytest.raises(BagError, match='no joint_states'):
+        analyse_run(type(run)(**{**run.__dict__, 'joint_states': empty}))

@@ -1,0 +1,121 @@
+"""bringup: the three processes come up from one file, and go down together."""
+
+import os
+from pathlib import Path
+import re
+import signal
+import time
+
+from friction_drive_axis import processes
+from friction_drive_axis.cli import bringup
+from friction_drive_axis.cli.common import default_config_path, EXIT_USAGE
+from friction_drive_axis.core.params_file import dump_params_file, load_params_file
+from friction_drive_axis.core.params_file import with_overrides
+import pytest
+from std_srvs.srv import SetBool, Trigger
+
+NS = '/axis_bringup'
+STARTED = re.compile(r'^\[bringup\]\s+(\w+): (\S+) started, pid (\d+)', re.MULTILINE)
+SERVICES = ((Trigger, f'{NS}/step_sequencer/run'), (SetBool, f'{NS}/axis_driver/enable'),
+            (SetBool, f'{NS}/axis_controller/set_imc'))
+
+
+def alive(pid: int) -> bool:
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as stat:
+            return stat.read().split(') ', 1)[1][0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+def wait_until(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+class Bringup:
+    """bringup as a process of the test graph; its children's PIDs from its output."""
+
+    def __init__(self, graph, tmp_path: Path, extra=()) -> None:
+        cfg = with_overrides(load_params_file(default_config_path()),
+                             {'driver.start_enabled': True})
+        params = tmp_path / 'axis.yaml'
+        dump_params_file(cfg, params)
+        self.graph = graph
+        self.proc = graph.spawn([processes.find_executable('bringup'), '--params', str(params),
+                                 '--namespace', NS, '--localhost', '--grace', '10',
+                                 '--log-dir', str(tmp_path / 'logs'), *extra])
+        client = graph.client('bringup_test')
+        for srv_type, name in SERVICES:
+            if 'step_sequencer' in name and '--no-sequencer' in extra:
+                continue
+            ready = client.node.create_client(srv_type, name).service_is_ready
+            assert client.spin_until(lambda: ready() or self.proc.poll() is not None, 30.0), \
+                f'no {name} after 30 s:\n{self.output()}'
+            assert self.proc.poll() is None, f'bringup exited:\n{self.output()}'
+        self.children = {m.group(1): int(m.group(3))
+                         for m in STARTED.finditer(self.output())}
+
+    def output(self) -> str:
+        return self.graph.output(self.proc)
+
+    def kill_leftovers(self) -> None:
+        for pid in self.children.values():
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+@pytest.fixture
+def started(ros_graph, tmp_path, request):
+    run = Bringup(ros_graph, tmp_path, getattr(request, 'param', ()))
+    yield run
+    run.kill_leftovers()
+
+
+@pytest.mark.ros
+def test_ctrl_c_stops_every_process(started):
+    assert set(started.children) == {'driver', 'controller', 'sequencer'}, started.output()
+    assert all(alive(pid) for pid in started.children.values())
+    for name in started.children:  # each node's own log lines, prefixed with its name
+        line = re.compile(rf'^\[{name}\]\s+\[INFO\]', re.MULTILINE)
+        assert wait_until(lambda: line.search(started.output()), 10.0), started.output()
+    started.proc.send_signal(signal.SIGINT)
+    assert started.proc.wait(timeout=20) == 0, started.output()
+    assert not any(alive(pid) for pid in started.children.values())
+    assert re.search(r'exit codes: driver 0, controller 0, sequencer 0$', started.output(),
+                     re.MULTILINE), started.output()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('started', [('--no-sequencer',)], indirect=True)
+def test_a_dead_child_stops_the_others_and_fails(started):
+    assert set(started.children) == {'driver', 'controller'}, started.output()
+    os.kill(started.children['controller'], signal.SIGKILL)
+    assert started.proc.wait(timeout=20) == 1, started.output()
+    assert not any(alive(pid) for pid in started.children.values())
+    assert 'controller exited with code -9: stopping the others' in started.output()
+
+
+def test_usage_errors_start_nothing(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    rate_hz: 2000\n', encoding='utf-8')
+    assert bringup.main(['--params', str(bad)]) == EXIT_USAGE
+    assert 'rate_hz' in capsys.readouterr().err
+    assert bringup.main(['--params', str(tmp_path / 'missing.yaml')]) == EXIT_USAGE
+    assert bringup.main(['--namespace', 'axis']) == EXIT_USAGE
+    assert 'must be absolute' in capsys.readouterr().err
+
+
+def test_environment_keeps_or_replaces_discovery(tmp_path):
+    base = {'ROS_DOMAIN_ID': '7', 'ROS_LOCALHOST_ONLY': '1', 'PATH': os.environ['PATH']}
+    env = bringup.make_env(True, None, tmp_path, base)
+    assert env['ROS_DOMAIN_ID'] == '7' and 'ROS_LOCALHOST_ONLY' not in env
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('fastdds_loopback.xml')
+    env = bringup.make_env(False, 9, tmp_path, base)
+    assert (env['ROS_DOMAIN_ID'], env['ROS_LOCALHOST_ONLY']) == ('9', '1')
+    assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env
+    assert env['ROS_LOG_DIR'] == str(tmp_path)

@@ -1,0 +1,43 @@
+"""
+The demo's campaign, shortened: bringup --campaign runs PID then PID + IMC and reports.
+
+One size, two reverse steps per controller, through the real processes (driver, controller,
+sequencer, recorder) and the services, then the bag analysis. The report files must exist and
+metrics.json must show the IMC removing at least 90 % of PID's median pre-rolling delay.
+"""
+
+import json
+
+from friction_drive_axis import processes
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+FIGURES = ('run.png', 'steps.png', 'compare.png', 'imc.png', 'timing.png')
+
+
+def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_graph, tmp_path):
+    out = tmp_path / 'runs'
+    proc = ros_graph.spawn([processes.find_executable('bringup'), '--campaign', '--localhost',
+                            '--sizes', '25e-9', '--patterns', 'reverse', '--steps', '2',
+                            '--dwell', '1.0', '--out', str(out), '--namespace', '/axis_demo'])
+    code = proc.wait(timeout=240)
+    text = ros_graph.output(proc)
+    assert code == 0, text[-3000:]
+    runs = list(out.iterdir())
+    assert len(runs) == 1, runs
+    run = runs[0]
+    for name in ('campaign.mcap', 'metadata.yaml', 'report.html', 'metrics.json',
+                 'params.yaml') + FIGURES:
+        assert (run / name).is_file() and (run / name).stat().st_size > 0, name
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert metrics['delay_removed_fraction'] >= 0.90
+    summary = metrics['summary']
+    assert summary['pid']['median_delay_s'] >= 0.100
+    assert summary['pid+imc']['resolved_fraction'] == 1.0
+    assert [c['pattern'] for c in metrics['campaign']['cases']] == ['reverse']
+    assert metrics['live_comparison']['steps_matching'] == \
+        metrics['live_comparison']['steps_with_live_metrics'] == 4
+    html = (run / 'report.html').read_text()
+    assert html.count('data:image/png;base64,') >= len(FIGURES)
+    assert 'IMC removes' in text and '[campaign] run 2/2: pid+imc' in text

@@ -1,0 +1,123 @@
+"""analyze_bag: table, JSON, CSV, figures, HTML, --compare, truncated and bad files."""
+
+import io
+import json
+from pathlib import Path
+
+from friction_drive_axis.bag.simulated import write_simulated_bag
+from friction_drive_axis.cli import analyze_bag
+from friction_drive_axis.core.params_file import load_params_file
+from friction_drive_axis.core.plans import make_plan
+from mcap.writer import Writer
+import pytest
+
+CONFIG = load_params_file(Path(__file__).resolve().parent.parent / 'config' / 'axis_sim.yaml')
+PNG = b'\x89PNG\r\n\x1a\n'
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp('cli_bags')
+    plan = make_plan((25e-9, -25e-9, 25e-9), 0.3, start_s=0.2)
+    write_simulated_bag(root / 'pid', CONFIG, plan, 'pid')
+    write_simulated_bag(root / 'imc', CONFIG, plan, 'pid+imc')
+    return root
+
+
+def run(capsys, *argv):
+    code = analyze_bag.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_table_and_json(bags, capsys):
+    code, out, err = run(capsys, bags / 'imc')
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].split()[:4] == ['plan', 'step', 'ctrl', 'size']
+    assert len([line for line in lines if line.strip().endswith('same')]) == 3
+    assert 'pid+imc: 3 steps, median t50' in out
+    code, out, err = run(capsys, bags / 'imc', '--json')
+    data = json.loads(out)
+    assert code == 0 and data['bag']['step_source'] == 'step_events'
+    assert data['bag']['joint_states_samples'] == 2200 and data['bag']['closed']
+    assert [s['matches_live'] for s in data['steps']] == [True] * 3
+    assert all(0.0 < s['delay_s'] < 0.03 for s in data['steps'])
+    assert data['live_comparison'] == {'steps_with_live_metrics': 3, 'steps_matching': 3}
+    assert data['timing']['period_stamp']['p50_s'] == pytest.approx(5e-4)
+    code, out, _ = run(capsys, bags / 'imc', '--json', '--ignore-events')
+    ignored = json.loads(out)
+    assert ignored['bag']['step_source'] == 'setpoints'
+    for a, b in zip(ignored['steps'], data['steps']):
+        assert {k: a[k] for k in ('t50_s', 't90_s', 'settling_time_s', 'resolved')} == \
+            {k: b['live'][k] for k in ('t50_s', 't90_s', 'settling_time_s', 'resolved')}
+
+
+def test_csv_plots_and_self_contained_html(bags, tmp_path, capsys):
+    code, _, err = run(capsys, bags / 'imc', '--csv', tmp_path / 'csv', '--plots',
+                       tmp_path / 'png', '--html', tmp_path / 'r' / 'report.html')
+    assert code == 0, err
+    steps = (tmp_path / 'csv' / 'steps.csv').read_text().splitlines()
+    assert len(steps) == 4 and 't50_s' in steps[0] and 'delay_s' in steps[0]
+    assert 'pid+imc' in (tmp_path / 'csv' / 'summary.csv').read_text()
+    pngs = sorted(p.name for p in (tmp_path / 'png').iterdir())
+    assert pngs == ['imc.png', 'run.png', 'steps.png', 'timing.png']
+    assert all((tmp_path / 'png' / p).read_bytes().startswith(PNG) for p in pngs)
+    html = (tmp_path / 'r' / 'report.html').read_text()
+    assert html.count('src="data:image/png;base64,') == 4
+    assert 'http://' not in html and 'https://' not in html and '<link' not in html
+    assert 'Loop timing' in html and '/axis/joint_states' in html
+
+
+def test_compare_pid_against_pid_imc(bags, tmp_path, capsys):
+    code, out, err = run(capsys, bags / 'pid', '--compare', bags / 'imc', '--json', '--plots',
+                         tmp_path)
+    assert code == 0, err
+    data = json.loads(out)
+    assert data['compare']['delay_removed_fraction'] > 0.9
+    assert set(data['compare']['combined_summary']) == {'pid', 'pid+imc', 'all'}
+    assert (tmp_path / 'compare.png').read_bytes().startswith(PNG)
+    code, out, _ = run(capsys, bags / 'pid', '--compare', bags / 'imc')
+    assert 'both bags: PID + IMC removes' in out
+
+
+def test_truncated_bag_is_read_with_a_warning(bags, tmp_path, capsys):
+    (mcap,) = (bags / 'imc').glob('*.mcap')
+    data = mcap.read_bytes()
+    cut = tmp_path / 'killed.mcap'
+    cut.write_bytes(data[:len(data) * 2 // 3])
+    code, out, err = run(capsys, cut, '--json', '--no-nominal')
+    assert code == 0
+    assert 'warning:' in err and 'truncated' in err
+    report = json.loads(out)
+    assert report['bag']['truncated'] and not report['bag']['closed']
+    assert 0 < report['bag']['joint_states_samples'] < 2200
+
+
+def other_profile(path):
+    buf = io.BytesIO()
+    writer = Writer(buf)
+    writer.start(profile='', library='test')
+    writer.finish()
+    path.write_bytes(buf.getvalue())
+
+
+def test_bad_files_exit_2_with_one_sentence(tmp_path, capsys):
+    (tmp_path / 'empty.mcap').write_bytes(b'')
+    (tmp_path / 'text.mcap').write_text('hello\n')
+    other_profile(tmp_path / 'plain.mcap')
+    for name, words in (('empty.mcap', 'is empty'), ('text.mcap', 'not an MCAP file'),
+                        ('plain.mcap', "profile ''"), ('missing.mcap', 'does not exist')):
+        code, out, err = run(capsys, tmp_path / name)
+        assert code == 2 and out == ''
+        assert err.count('\n') == 1 and err.startswith('analyze_bag: ') and \
+            err.rstrip().endswith('.'), err
+        assert words in err
+
+
+def test_namespace_and_progress(bags, capsys, monkeypatch):
+    code, _, err = run(capsys, bags / 'imc', '--namespace', '/other')
+    assert code == 2 and 'has no /other/joint_states' in err
+    monkeypatch.setattr(analyze_bag, 'PROGRESS_MIN_BYTES', 1)
+    code, _, err = run(capsys, bags / 'imc', '--namespace', 'axis', '--no-nominal')
+    assert code == 0 and 'reading imc: 100.0 %' in err

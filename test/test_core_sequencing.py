@@ -1,0 +1,393 @@
+"""The step sequencer's logic on the simulated axis in the lockstep order, without ROS."""
+
+import copy
+from dataclasses import fields
+import math
+
+from friction_drive_axis.core.config import AxisConfig
+from friction_drive_axis.core.errors import CommandRejectedError
+from friction_drive_axis.core.metrics import analyse_steps, StepMetrics
+from friction_drive_axis.core.params_file import with_overrides
+from friction_drive_axis.core.plant import FrictionDrivePlant
+from friction_drive_axis.core.sample_buffer import SampleBuffer
+from friction_drive_axis.core.sequencing import JobFinished, SetpointCommand, StepSequencer
+from friction_drive_axis.core.servo import AxisController
+from friction_drive_axis.core.setpoints import SetpointSchedule
+from friction_drive_axis.core.step_report import (format_length, format_step_reply,
+                                                  parse_step_event, step_event_values,
+                                                  StepReport, windows_of)
+from friction_drive_axis.core.timebase import ns_to_s
+from friction_drive_axis.interface import STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS
+import numpy as np
+import pytest
+
+PERIOD_NS = 500_000
+
+
+def config(**overrides) -> AxisConfig:
+    return with_overrides(AxisConfig(), {'sequencer.dwell_s': 0.3, **overrides})
+
+
+class Axis:
+    """Plant + controller + sequencer, tick by tick in the lockstep order (no transport lag)."""
+
+    def __init__(self, cfg: AxisConfig) -> None:
+        self.cfg = cfg
+        self.plant = FrictionDrivePlant(cfg.driver.plant, cfg.shared)
+        self.ctrl = AxisController(cfg.shared, cfg.controller)
+        self.seq = StepSequencer(cfg.shared, cfg.sequencer)
+        self.schedule = SetpointSchedule()
+        self.k = 0
+        self.t_ns, self.y = [], []
+        self.setpoints, self.reports, self.finished = [], [], []
+
+    def take(self, actions) -> None:
+        for a in actions:
+            if isinstance(a, SetpointCommand):
+                assert a.time_ns > self.k * PERIOD_NS - PERIOD_NS, 'late set-point'
+                self.setpoints.append(a)
+                self.schedule.push(a.time_ns, a.target_m)
+            elif isinstance(a, StepReport):
+                self.reports.append(a)
+            else:
+                assert isinstance(a, JobFinished)
+                self.finished.append(a)
+
+    def tick(self) -> None:
+        t_ns = self.k * PERIOD_NS
+        y = self.plant.output()
+        if self.k == 0:
+            self.ctrl.reset(y)
+        self.t_ns.append(t_ns)
+        self.y.append(y)
+        self.take(self.seq.on_sample(t_ns, y))
+        target = self.schedule.advance(t_ns)
+        u = self.ctrl.update(y, self.ctrl.target_m if target is None else target)
+        self.plant.apply(u)
+        self.k += 1
+
+    def run(self, seconds: float) -> None:
+        for _ in range(round(seconds * 1e9 / PERIOD_NS)):
+            self.tick()
+
+    def until_finished(self, limit_s: float = 10.0) -> JobFinished:
+        n = len(self.finished)
+        for _ in range(round(limit_s * 1e9 / PERIOD_NS)):
+            self.tick()
+            if len(self.finished) > n:
+                return self.finished[-1]
+        raise AssertionError('job did not finish')
+
+    def start(self, method, *args):
+        started, actions = getattr(self.seq, method)(*args)
+        self.take(actions)
+        return started
+
+    def mean_y(self, seconds: float) -> float:
+        return float(np.mean(self.y[-round(seconds * 1e9 / PERIOD_NS):]))
+
+
+def same_metrics(a: StepMetrics, b: StepMetrics) -> bool:
+    return all(getattr(a, f.name) == getattr(b, f.name)
+               or (isinstance(getattr(a, f.name), float) and math.isnan(getattr(a, f.name))
+                   and math.isnan(getattr(b, f.name)))
+               for f in fields(StepMetrics) if f.name != 'index')
+
+
+def full_analysis(axis: Axis, reports):
+    t = ns_to_s(np.asarray(axis.t_ns, dtype=np.int64))
+    return analyse_steps(t, np.asarray(axis.y), windows_of(reports), axis.cfg.sequencer.metrics,
+                         axis.cfg.shared.encoder.effective[0])
+
+
+@pytest.fixture(scope='module')
+def stepped_axis():
+    """Axis after a forward then a reverse step (PID + IMC, friction, 16 nm encoder)."""
+    axis = Axis(config())
+    axis.run(0.1)
+    start = axis.seq.current_setpoint_m()
+    forward = axis.start('start_step', +1)
+    done_forward = axis.until_finished()
+    after_forward = axis.mean_y(0.02)
+    reverse = axis.start('start_step', -1)
+    done_reverse = axis.until_finished()
+    return axis, start, (forward, done_forward, after_forward), (reverse, done_reverse)
+
+
+def test_single_steps_settle_on_their_targets(stepped_axis):
+    axis, start, (forward, done_f, after_f), (reverse, done_r) = stepped_axis
+    # before any set-point the plan starts at the mean measured position of the last 10 ms
+    assert abs(start - np.mean(axis.y[180:200])) < 1e-15
+    assert forward.message.startswith('accepted: step of +25.0 nm to ')
+    targets = [s.target_m for s in axis.setpoints]
+    assert targets == pytest.approx([start + 25e-9, start], abs=1e-20)
+    assert done_f.success and done_r.success
+    assert abs(after_f - (start + 25e-9)) < 5e-9
+    assert abs(axis.mean_y(0.02) - start) < 5e-9
+    first, second = axis.reports
+    assert (first.kind, first.size_m, first.direction) == ('step', 25e-9, 1)
+    assert (second.size_m, second.direction) == (-25e-9, -1)
+    assert first.metrics.resolved and second.metrics.resolved
+    assert second.step_id == first.step_id + 1 and second.plan_id == first.plan_id + 1
+    # the set-point takes effect one lead after the sample it was planned on, on a tick
+    assert first.command_stamp_ns == 0.1e9 - PERIOD_NS + 0.05e9
+    assert first.command_stamp_ns % PERIOD_NS == 0
+
+
+def test_single_step_window_ends_after_the_settle_plus_a_steady_state_hold(stepped_axis):
+    axis, _, _, _ = stepped_axis
+    m = axis.seq.config.metrics
+    for report in axis.reports:
+        length = (report.window_end_ns - report.command_stamp_ns) * 1e-9
+        confirmed = report.metrics.settling_time_s + m.settle_dwell_s
+        assert length >= confirmed / (1.0 - m.steady_state_fraction) - 1e-12
+        assert length >= m.baseline_s / m.steady_state_fraction - 1e-12
+        assert length < max(confirmed / (1.0 - m.steady_state_fraction),
+                            m.baseline_s / m.steady_state_fraction) + PERIOD_NS * 1e-9 + 1e-12
+        assert (report.samples, report.missing_samples) == (round(length / 5e-4), 0)
+
+
+def test_single_step_metrics_equal_the_analysis_of_the_whole_recording(stepped_axis):
+    axis, _, _, _ = stepped_axis
+    for report in axis.reports:  # each single step is a plan of its own
+        [full] = full_analysis(axis, [report])
+        assert same_metrics(report.metrics, full)
+
+
+def test_reply_line_holds_the_metrics(stepped_axis):
+    axis, _, (_, done_f, _), _ = stepped_axis
+    m = axis.reports[0].metrics
+    assert done_f.message == (
+        f'+25.0 nm (target {format_length(axis.reports[0].target_m)}): '
+        f't90 {m.t90_s * 1e3:.1f} ms, settled {m.settling_time_s * 1e3:.1f} ms, '
+        f'ss RMS {m.steady_state_error_rms_m * 1e9:.1f} nm, resolved')
+
+
+@pytest.fixture(scope='module')
+def run_axis():
+    axis = Axis(config(**{'sequencer.pattern': 'reverse', 'sequencer.steps': 4}))
+    axis.run(0.05)
+    started = axis.start('start_run')
+    done = axis.until_finished()
+    return axis, started, done
+
+
+def test_run_reports_every_step_with_the_plan_metrics(run_axis):
+    axis, started, done = run_axis
+    assert started.message.startswith('accepted: 4 steps (reverse, 25.0 nm, dwell 300 ms)')
+    assert done.success and len(done.reports) == 4 and axis.reports == list(done.reports)
+    assert [r.size_m for r in axis.reports] == [25e-9, -25e-9, 25e-9, -25e-9]
+    assert len({r.plan_id for r in axis.reports}) == 1
+    stamps = [r.command_stamp_ns for r in axis.reports]
+    assert np.all(np.diff(stamps) == 600 * PERIOD_NS)
+    assert [r.window_end_ns for r in axis.reports] == stamps[1:] + [stamps[-1] + 600 * PERIOD_NS]
+    assert [s.time_ns for s in axis.setpoints] == stamps
+    assert all(r.metrics.resolved and r.settled for r in axis.reports)
+    assert [r.metrics.first_after_reversal for r in axis.reports] == [False, True, True, True]
+    full = full_analysis(axis, axis.reports)
+    for report, reference in zip(axis.reports, full):
+        assert report.metrics.index == reference.index
+        assert same_metrics(report.metrics, reference)
+
+
+def test_set_points_are_handed_out_one_lead_ahead():
+    axis = Axis(config(**{'sequencer.steps': 3, 'sequencer.dwell_s': 0.1,
+                          'sequencer.lead_s': 0.0301}))
+    axis.run(0.02)
+    seen = []
+    axis.start('start_run')
+    seen.append((axis.k - 1, len(axis.setpoints)))
+    while not axis.finished:
+        before = len(axis.setpoints)
+        axis.tick()
+        if len(axis.setpoints) > before:
+            seen.append((axis.k - 1, len(axis.setpoints)))
+    lead = 61 * PERIOD_NS  # ceil(30.1 ms / 0.5 ms) ticks
+    for (k, _), sp in zip(seen, axis.setpoints):
+        assert sp.time_ns - k * PERIOD_NS == lead
+    assert axis.seq.retimed == 0
+
+
+def test_stalled_input_re_times_the_rest_of_the_plan():
+    cfg = config(**{'sequencer.steps': 3, 'sequencer.dwell_s': 0.1})
+    seq = StepSequencer(cfg.shared, cfg.sequencer)
+    for k in range(50):
+        seq.on_sample(k * PERIOD_NS, 0.0)
+    _, [first] = seq.start_run()
+    assert first.time_ns == 49 * PERIOD_NS + 100 * PERIOD_NS
+    # the stream stalls and resumes just before step 2's effective time
+    t2 = first.time_ns + 200 * PERIOD_NS
+    actions = seq.on_sample(t2 - 10 * PERIOD_NS, 0.0)
+    [sp] = [a for a in actions if isinstance(a, SetpointCommand)]
+    assert sp.time_ns == t2 - 10 * PERIOD_NS + 100 * PERIOD_NS and seq.retimed == 1
+    assert seq.samples.missing > 0
+
+
+def test_rejections_hand_nothing_out():
+    axis = Axis(config(**{'shared.position_max_m': 30e-9}))
+    with pytest.raises(CommandRejectedError, match='no joint_states'):
+        axis.seq.start_step(+1)
+    axis.run(0.05)
+    started = axis.start('start_step', +1)
+    with pytest.raises(CommandRejectedError, match=f'busy: plan {started.plan_id}'):
+        axis.seq.start_run()
+    axis.until_finished()
+    with pytest.raises(CommandRejectedError, match='outside the travel limits'):
+        axis.seq.start_step(+1)  # 50 nm > 30 nm
+    with pytest.raises(CommandRejectedError, match='outside the travel limits'):
+        axis.seq.start_move(1e-6)
+    with pytest.raises(CommandRejectedError, match='finite'):
+        axis.seq.start_move(math.nan)
+    with pytest.raises(CommandRejectedError, match='already at'):
+        axis.seq.start_move(axis.seq.setpoint_m)
+    with pytest.raises(CommandRejectedError, match='outside the travel limits'):
+        axis.seq.start_run()  # staircase of 6 x 25 nm
+    assert len(axis.setpoints) == 1 and not axis.seq.busy
+
+
+def test_zero_and_non_finite_steps_are_rejected():
+    cfg = config()
+    for size in (0.0, math.nan, math.inf):
+        seq = StepSequencer(cfg.shared, cfg.sequencer)
+        seq.on_sample(0, 0.0)
+        # bypass the configuration's validation, which refuses these values already
+        seq.config = copy.copy(cfg.sequencer)
+        object.__setattr__(seq.config, 'step_size_m', size)
+        with pytest.raises(CommandRejectedError, match='finite and non-zero'):
+            seq.start_step(+1)
+        with pytest.raises(CommandRejectedError, match='finite and non-zero'):
+            seq.start_run()
+        assert not seq.busy and seq.setpoint_m is None
+
+
+def test_move_to_goes_to_the_absolute_target():
+    axis = Axis(config())
+    axis.run(0.05)
+    axis.start('start_move', 200e-9)
+    done = axis.until_finished()
+    [report] = done.reports
+    assert report.kind == 'move' and report.target_m == 200e-9
+    assert done.success and abs(axis.mean_y(0.02) - 200e-9) < 0.1 * 200e-9  # settling band
+    axis.run(0.3)
+    assert abs(axis.mean_y(0.02) - 200e-9) < 5e-9
+
+
+def test_a_step_that_cannot_settle_times_out():
+    cfg = config(**{'sequencer.settle_timeout_s': 0.2})
+    seq = StepSequencer(cfg.shared, cfg.sequencer)
+    rng = np.random.default_rng(3)
+    for k in range(100):
+        seq.on_sample(k * PERIOD_NS, rng.normal(0.0, 2.67e-9))
+    seq.start_step(+1)
+    finished = []
+    for k in range(100, 2000):
+        finished += [a for a in seq.on_sample(k * PERIOD_NS, rng.normal(0.0, 2.67e-9))
+                     if isinstance(a, JobFinished)]
+        if finished:
+            break
+    [done] = finished
+    [report] = done.reports
+    assert not done.success and report.timed_out and not report.settled
+    assert report.window_end_ns - report.command_stamp_ns == 400 * PERIOD_NS
+    assert 'not settled' in done.message and 'timed out after 0.2 s' in done.message
+    assert 'NOT resolved' in done.message
+
+
+def test_abort_cancels_the_pending_set_point_and_cuts_the_step_in_progress():
+    axis = Axis(config(**{'sequencer.steps': 4, 'sequencer.dwell_s': 0.1,
+                          'sequencer.lead_s': 0.05}))
+    axis.run(0.05)
+    axis.start('start_run')
+    while len(axis.setpoints) < 2:
+        axis.tick()  # step 1 in effect, step 2 handed out 50 ms ahead
+    pending = axis.setpoints[1]
+    axis.tick()
+    actions = axis.seq.abort()
+    axis.take(actions)
+    cancel = axis.setpoints[-1]
+    assert (cancel.time_ns, cancel.target_m, cancel.step_id) == (
+        pending.time_ns, axis.setpoints[0].target_m, -1)
+    assert axis.seq.setpoint_m == axis.setpoints[0].target_m and axis.seq.cancelled == 1
+    [cut] = axis.reports
+    assert cut.aborted and cut.window_end_ns == (axis.k - 1) * PERIOD_NS + PERIOD_NS
+    assert not axis.finished[-1].success and 'aborted by request' in axis.finished[-1].message
+    axis.run(0.1)  # the controller applied the cancellation after the step: no motion
+    assert axis.schedule.current_m == axis.setpoints[0].target_m
+    assert axis.seq.abort() == []
+
+
+def test_time_base_restart_ends_the_job():
+    cfg = config()
+    seq = StepSequencer(cfg.shared, cfg.sequencer)
+    for k in range(100):
+        seq.on_sample(k * PERIOD_NS, 0.0)
+    seq.start_step(+1)
+    actions = seq.on_sample(0, 0.0)
+    assert isinstance(actions[-1], JobFinished) and 'went backwards' in actions[-1].message
+    assert not seq.busy and seq.setpoint_m is None and seq.restarts == 1
+    assert seq.current_setpoint_m() == 0.0
+
+
+def test_step_event_round_trip(stepped_axis):
+    axis, _, _, _ = stepped_axis
+    report = axis.reports[0]
+    values = step_event_values(report)
+    keys = [k for k, _ in values]
+    assert keys[:len(STEP_EVENT_KEYS)] == list(STEP_EVENT_KEYS)
+    assert set(STEP_EVENT_WINDOW_KEYS) <= set(keys) and len(keys) == len(set(keys))
+    assert {f.name for f in fields(StepMetrics)} <= set(keys)
+    parsed = parse_step_event(dict(values))
+    assert step_event_values(parsed) == values
+    assert parsed.metrics.t90_s == report.metrics.t90_s  # repr() round-trips exactly
+    assert dict(values)['settle_stamp_ns'] == str(report.settle_stamp_ns)
+    with pytest.raises(ValueError, match='without'):
+        parse_step_event({k: v for k, v in values if k != 'plan_id'})
+    assert format_step_reply(parsed) == format_step_reply(report)
+
+
+def test_sample_buffer_counts_gaps_and_duplicates_and_grows():
+    buf = SampleBuffer(PERIOD_NS, capacity=4)
+    for k in (0, 1, 2, 5, 5, 6):
+        buf.append(k * PERIOD_NS, float(k))
+    assert (buf.received, buf.missing, buf.duplicates, len(buf)) == (5, 2, 1, 5)
+    assert buf.append(3 * PERIOD_NS, 0.0) is None
+    assert buf.count(PERIOD_NS, 6 * PERIOD_NS) == 3
+    buf.discard_before(5 * PERIOD_NS)
+    t, y = buf.view()
+    assert list(t) == [5 * PERIOD_NS, 6 * PERIOD_NS] and list(y) == [5.0, 6.0]
+    assert buf.mean_since(6 * PERIOD_NS) == 6.0
+    for k in range(7, 100):
+        buf.append(k * PERIOD_NS, float(k))
+    assert len(buf) == 95 and buf.last_ns == 99 * PERIOD_NS
+
+
+def test_format_length_picks_a_readable_unit():
+    assert format_length(25e-9, True) == '+25.0 nm'
+    assert format_length(-2.5e-5, True) == '-25.000 um'
+    assert format_length(0.05) == '50.0000 mm'
+
+
+def test_new_settings_wait_for_the_running_job():
+    axis = Axis(config(**{'sequencer.steps': 2, 'sequencer.dwell_s': 0.1}))
+    axis.run(0.05)
+    axis.start('start_run')
+    changed = with_overrides(axis.cfg, {'sequencer.dwell_s': 0.2, 'sequencer.lead_s': 0.2})
+    axis.seq.configure(changed.shared, changed.sequencer)
+    assert axis.seq.config.dwell_s == 0.1  # the plan keeps its own timing
+    done = axis.until_finished()
+    assert [r.window_end_ns - r.command_stamp_ns for r in done.reports] == [200 * PERIOD_NS] * 2
+    assert axis.seq.config.dwell_s == 0.2 and axis.seq.lead_ns == 400 * PERIOD_NS
+
+
+def test_disabled_output_refuses_requests_and_ends_a_job():
+    axis = Axis(config())
+    axis.run(0.05)
+    axis.seq.set_output_enabled(False)
+    with pytest.raises(CommandRejectedError, match='output is disabled'):
+        axis.seq.start_step(+1)
+    axis.seq.set_output_enabled(True)
+    axis.start('start_run')
+    axis.run(0.1)
+    actions = axis.seq.set_output_enabled(False)
+    assert isinstance(actions[-1], JobFinished) and not axis.seq.busy
+    assert 'the driver disabled its output' in actions[-1].message

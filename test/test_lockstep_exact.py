@@ -1,0 +1,83 @@
+"""
+THE bit-for-bit test: a lockstep ROS run of driver + controller equals ``simulate``.
+
+Friction (Dahl) and encoder noise on, a fixed seed, a plan with absolute step times whose
+set-points the test publishes as the sequencer does (reliable, keep-all, transient-local, each
+stamped with its effective time) to a running controller before the driver starts. Every
+joint_states, joint_command and controller_state sample of the plan's duration is compared with
+the offline simulation with ``np.array_equal``: any difference in the last bit fails.
+"""
+
+from friction_drive_axis.core.plans import make_plan, step_sizes
+from friction_drive_axis.core.simulation import simulate
+from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
+import node_helpers as nh
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def test_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
+    config = nh.axis_config({
+        'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
+        'driver.start_subscribers': 2,  # the controller and this test see t = 0
+        # the wall-clock watchdog is not under test here: a loaded CI machine can stall a
+        # process for more than the default 0.1 s, which would (correctly) fault the axis
+        'driver.watchdog_timeout_s': 5.0,
+        'driver.plant.seed': 7, 'driver.plant.friction.model': 'dahl',
+        'shared.encoder.preset': '16nm'})
+    assert config.shared.encoder.effective[0] > 0.0  # noise on
+    plan = make_plan(step_sizes('reverse', 25e-9, 3), 0.3, start_s=0.1)
+    sim = simulate(config, plan)
+    ticks = sim.ticks
+    period_ns = config.shared.period_ns
+    params = nh.write_config(config, ros_graph.work_dir / 'exact.yaml')
+
+    client = ros_graph.client()
+    diagnostics = nh.Diagnostics(client)
+    nh.publish_plan(client, f'{nh.NS}/setpoint', plan)
+    controller = ros_graph.spawn('controller', params, namespace=nh.NS)
+    diagnostics.wait(f'{nh.NS}/axis_controller',
+                     lambda v: v['setpoints_pending'] == str(len(plan.steps)), 30.0)
+    states = nh.Recorder(client, JointState, f'{nh.NS}/joint_states')
+    commands = nh.Recorder(client, JointState, f'{nh.NS}/joint_command')
+    records = nh.Recorder(client, JointState, f'{nh.NS}/controller_state')
+    driver = ros_graph.spawn('driver', params, namespace=nh.NS)
+
+    last_ns = (ticks - 1) * period_ns
+
+    def complete() -> bool:  # reliable, in order: the last tick in means all are in
+        return all((rec.last_stamp_ns() or -1) >= last_ns for rec in (states, commands, records))
+    assert client.spin_until(complete, 60.0), (
+        f'{len(states)}/{len(commands)}/{len(records)} of {ticks} samples\n'
+        + ros_graph.output(driver)[-2000:] + ros_graph.output(controller)[-2000:])
+
+    y = nh.tick_arrays(states.messages(), period_ns, ticks, 'position')
+    applied = nh.tick_arrays(states.messages(), period_ns, ticks, 'effort')
+    command = nh.tick_arrays(commands.messages(), period_ns, ticks, 'effort')
+    assert np.array_equal(y, sim.y_m), f'position differs first at tick {_first(y, sim.y_m)}'
+    assert np.array_equal(command, sim.command_n), (
+        f'command differs first at tick {_first(command, sim.command_n)}')
+    # joint_states effort at tick k = force applied over the period that ended at tick k
+    assert applied[0] == 0.0
+    assert np.array_equal(applied[1:], sim.applied_n[:-1]), (
+        f'applied force differs first at tick {_first(applied[1:], sim.applied_n[:-1]) + 1}')
+    # the controller's internal signals too (controller_state = the core's state vector)
+    by_stamp = nh.by_stamp(records.messages())
+    table = np.array([by_stamp[k * period_ns].position for k in range(ticks)])
+    for name in ('target_m', 'reference_m', 'imc_a_pred_m_s2', 'imc_a_meas_m_s2',
+                 'imc_compensation_n', 'applied_n'):
+        column = table[:, CONTROLLER_STATE_FIELDS.index(name)]
+        expected = getattr(sim, name)
+        assert np.array_equal(column, expected), (
+            f'controller_state {name} differs first at tick {_first(column, expected)}')
+    # the steps really happened: the run is not a trivial hold
+    assert np.ptp(sim.target_m) == pytest.approx(25e-9)
+    assert abs(np.mean(y[-200:]) - plan.steps[-1].target_m) < 5e-9
+
+
+def _first(a: np.ndarray, b: np.ndarray) -> int:
+    diff = np.nonzero(a != b)[0]
+    return int(diff[0]) if len(diff) else -1

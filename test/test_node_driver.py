@@ -1,0 +1,258 @@
+"""
+The driver: its ROS-free servo loop (lockstep, realtime, watchdog) and the node's services.
+
+The first part drives :class:`ServoLoop` with a simulated backend and hand-made times (fast, no
+ROS graph); the second runs the ``driver`` executable and calls its services as
+``ros2 service call`` would.
+"""
+
+import math
+
+from friction_drive_axis.core.errors import BackendError, BackendStateError, \
+    BackendTimeoutError
+from friction_drive_axis.core.plant import FrictionDrivePlant
+from friction_drive_axis.hardware.sim_backend import SimBackend
+from friction_drive_axis.nodes.servo_loop import REPUBLISH_S, ServoLoop
+import node_helpers as nh
+import pytest
+from sensor_msgs.msg import JointState
+
+PERIOD_NS = 500_000
+
+
+class Harness:
+    """A ServoLoop on a SimBackend, recording what it publishes."""
+
+    def __init__(self, lockstep: bool = True, **overrides) -> None:
+        self.config = nh.axis_config({'shared.clock_mode': 'lockstep' if lockstep
+                                      else 'realtime', **overrides})
+        self.backend = SimBackend(self.config.shared, self.config.driver)
+        self.backend.open()
+        self.states = []
+        self.enabled = []
+        self.clock_ns = 10_000_000_000
+        self.loop = ServoLoop(self.backend, lockstep, lambda: self.clock_ns,
+                              lambda t, fb: self.states.append((t, fb)), self.enabled.append)
+
+
+def test_lockstep_applies_each_command_for_one_period_and_publishes_the_next_state():
+    h = Harness()
+    plant = FrictionDrivePlant(h.config.driver.plant, h.config.shared)
+    h.loop.start(0.0, enable=True)
+    assert h.enabled == [True] and h.loop.waiting and not h.loop.timer_needed
+    forces = [0.5, -0.25, 1.0, 0.0, 3.0]
+    for k, force in enumerate(forces):
+        t, fb = h.states[-1]
+        assert t == k * PERIOD_NS and fb.tick == k
+        assert fb.position_m == plant.output()
+        assert h.loop.command(t, force, 0.001 * k)
+        plant.apply(force)
+    t, fb = h.states[-1]
+    assert (t, fb.position_m, fb.applied_force_n) == (len(forces) * PERIOD_NS, plant.output(),
+                                                      plant.applied_force_n)
+
+
+def test_lockstep_ignores_commands_for_other_stamps_and_cycles_while_waiting():
+    h = Harness()
+    h.loop.start(0.0, enable=True)
+    assert not h.loop.command(PERIOD_NS, 1.0, 0.0)       # answers a state not yet published
+    h.loop.cycle(0.0)                                     # the wall timer must not tick now
+    assert len(h.states) == 1 and h.loop.tick == 0
+    assert h.loop.command(0, 1.0, 0.0)
+    assert not h.loop.command(0, 1.0, 0.0)                # duplicate answer
+    assert h.loop.tick == 1 and h.loop.counters['ignored_commands'] == 2
+
+
+def test_lockstep_free_runs_with_zero_force_while_disabled_and_waits_after_enable():
+    h = Harness()
+    h.loop.start(0.0, enable=False)
+    assert h.enabled == [False] and not h.loop.waiting and h.loop.timer_needed
+    assert not h.loop.command(0, 5.0, 0.0)
+    for k in range(3):
+        h.loop.cycle(0.0005 * k)
+    assert [t for t, _ in h.states] == [0, PERIOD_NS, 2 * PERIOD_NS, 3 * PERIOD_NS]
+    assert all(fb.applied_force_n == 0.0 for _, fb in h.states)
+    assert h.loop.enable(0.01)
+    # enabled published first, then one zero-force tick and the state it waits an answer for
+    assert h.enabled == [False, True] and h.loop.waiting
+    assert h.states[-1][0] == 4 * PERIOD_NS
+    assert not h.loop.enable(0.01)  # already enabled
+
+
+def test_watchdog_arms_at_the_first_command_and_trips_on_wall_time():
+    h = Harness(**{'driver.watchdog_timeout_s': 0.1})
+    h.loop.start(99.9999, enable=True)
+    assert h.loop.watchdog_deadline_s is None
+    assert not h.loop.check_watchdog(100.0)              # waiting for discovery: never trips
+    h.loop.command(0, 1.0, 100.0)
+    # fed with the publish time of the state answered (the next one goes out at 100.0)
+    assert h.loop.watchdog_deadline_s == pytest.approx(100.0999)
+    h.loop.command(PERIOD_NS, 1.0, 100.0001)
+    assert h.loop.watchdog_deadline_s == pytest.approx(100.1)
+    assert not h.loop.check_watchdog(100.09)
+    assert h.loop.check_watchdog(100.1006)
+    assert h.backend.fault == 'watchdog' and h.enabled == [True, False]
+    assert h.loop.watchdog_overrun_s == pytest.approx(0.0006)
+    assert h.loop.fault_at_s == 100.1006
+    assert not h.loop.waiting and h.loop.timer_needed   # free-runs with zero force now
+    h.loop.cycle(100.2)
+    assert h.states[-1][1].applied_force_n == 0.0
+    with pytest.raises(BackendStateError, match='reset_fault'):
+        h.loop.enable(100.3)
+    assert h.loop.reset_fault(100.3) == 'watchdog' and not h.backend.enabled
+    assert h.loop.enable(100.4) and h.loop.watchdog_deadline_s is None
+
+
+def test_answers_older_than_the_timeout_do_not_keep_the_output_alive():
+    h = Harness(lockstep=False, **{'driver.watchdog_timeout_s': 0.1})
+    h.loop.start(0.0, enable=True)
+    stamps = []
+    for k in range(400):  # 0.2 s of states; the controller answers nothing meanwhile
+        h.clock_ns += PERIOD_NS
+        h.loop.cycle(k * 5e-4)
+        stamps.append(h.states[-1][0])
+    # a backlog of answers arrives at once: only those to states younger than 0.1 s count
+    now = 0.2
+    accepted = [h.loop.command(t, 0.1, now) for t in stamps]
+    assert not any(accepted[:190]) and all(accepted[210:])
+    assert h.loop.counters['stale_commands'] > 190
+    assert h.loop.watchdog_deadline_s == pytest.approx(0.1995 + 0.1)
+
+
+def test_leaving_the_travel_limits_trips_a_fault():
+    h = Harness(**{'shared.position_max_m': 1e-6, 'driver.plant.initial_position_m': 0.9e-6})
+    h.loop.start(0.0, enable=True)
+    k = 0
+    while h.backend.enabled and k < 2000:  # push toward +x with 1 N
+        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k)
+        k += 1
+    assert h.backend.fault.startswith('travel limit') and h.enabled == [True, False]
+    assert h.states[-1][1].position_m > 1e-6 and h.loop.timer_needed
+
+
+class FlakyBackend(SimBackend):
+    """A sim backend whose reads or writes fail on demand, as a CAN bus can."""
+
+    fail_reads = 0
+    fail_writes = 0
+
+    def _read(self):
+        if self.fail_reads:
+            self.fail_reads -= 1
+            raise BackendTimeoutError('no feedback frame within 2 ms')
+        return super()._read()
+
+    def _write_command(self, force_n):
+        if self.fail_writes:
+            self.fail_writes -= 1
+            raise BackendError('bus error: transmit buffer full')
+        return super()._write_command(force_n)
+
+
+def test_backend_errors_are_counted_and_never_escape_the_loop():
+    h = Harness()
+    h.backend = FlakyBackend(h.config.shared, h.config.driver)
+    h.backend.open()
+    h.loop = ServoLoop(h.backend, True, lambda: h.clock_ns,
+                       lambda t, fb: h.states.append((t, fb)), h.enabled.append)
+    h.loop.start(0.0, enable=True)
+    assert h.loop.waiting
+    h.backend.fail_reads = 2
+    assert h.loop.command(0, 1.0, 0.001)          # applied; reading the next state fails
+    assert not h.loop.waiting and h.loop.timer_needed  # the wall timer retries the read
+    h.loop.cycle(0.0015)                            # fails again: counted, nothing published
+    assert h.loop.counters['backend_errors'] == 2 and 'no feedback' in h.loop.last_backend_error
+    h.loop.cycle(0.002)                             # the bus is back: a state, then waiting
+    assert h.loop.waiting and h.states[-1][1].tick == h.backend.plant.tick
+    h.backend.fail_writes = 1
+    assert h.loop.command(h.states[-1][0], 1.0, 0.0025)
+    assert h.loop.counters['backend_errors'] == 3 and 'bus error' in h.loop.last_backend_error
+
+
+def test_republish_repeats_the_waiting_state_with_its_stamp():
+    h = Harness()
+    h.loop.start(0.0, enable=True)
+    assert not h.loop.republish_due(REPUBLISH_S / 2)
+    assert h.loop.republish_due(REPUBLISH_S * 1.01)
+    h.loop.republish(REPUBLISH_S * 1.01)
+    assert [t for t, _ in h.states] == [0, 0] and h.states[0][1] == h.states[1][1]
+    assert not h.loop.republish_due(REPUBLISH_S * 1.5)
+    # a (restarted) controller answering the re-published state is fresh: no trip
+    assert h.loop.command(0, 0.0, REPUBLISH_S * 1.5) and h.backend.enabled
+    assert h.loop.watchdog_deadline_s == pytest.approx(
+        REPUBLISH_S * 1.01 + h.backend.watchdog_timeout_s)
+
+
+def test_realtime_holds_the_latest_command_and_drops_stale_ones_after_enable():
+    h = Harness(lockstep=False)
+    h.loop.start(0.0, enable=False)
+    h.loop.cycle(0.0)
+    old_stamp = h.states[-1][0]
+    assert not h.loop.command(old_stamp, 2.0, 0.0001)     # disabled: ignored
+    h.clock_ns += PERIOD_NS
+    assert h.loop.enable(0.001)
+    assert not h.loop.command(old_stamp, 2.0, 0.0011)     # answers a state from before enable
+    h.clock_ns += PERIOD_NS
+    h.loop.cycle(0.0015)                                  # publishes, then writes the held 0
+    stamp = h.states[-1][0]
+    assert h.loop.command(stamp, 1.5, 0.0017) and h.loop.held_n == 1.5
+    h.clock_ns += PERIOD_NS
+    h.loop.cycle(0.002)
+    older = h.states[-1][0]
+    h.clock_ns += PERIOD_NS
+    h.loop.cycle(0.0025)
+    assert h.states[-1][1].applied_force_n == pytest.approx(1.5, abs=1e-3)
+    assert h.loop.command(older, 1.0, 0.0026)             # a cycle late: counted, still held
+    assert h.loop.counters['late_commands'] == 1 and h.loop.held_n == 1.0
+    assert not h.loop.command(older, 1.0, 0.0027)         # answered twice: not matched
+    h.loop.disable(0.003)
+    assert h.loop.held_n == 0.0 and h.enabled == [False, True, False]
+
+
+def test_estop_latches_and_set_zero_is_refused_while_enabled():
+    h = Harness(**{'driver.plant.initial_position_m': 1e-3})
+    h.loop.start(0.0, enable=True)
+    with pytest.raises(BackendStateError, match='disable'):
+        h.loop.set_zero()
+    h.loop.estop(0.01)
+    assert h.backend.fault == 'estop' and not h.loop.enabled
+    h.loop.set_zero()                                     # allowed once disabled
+    h.loop.cycle(0.02)
+    assert h.states[-1][1].position_m == pytest.approx(0.0, abs=20e-9)
+
+
+# -- the node, over DDS ---------------------------------------------------------------------------
+@pytest.mark.ros
+def test_driver_services_refuse_cleanly_and_latch_faults(ros_graph):
+    config = nh.axis_config({'shared.clock_mode': 'realtime', 'driver.start_enabled': False})
+    params = nh.write_config(config, ros_graph.work_dir / 'driver.yaml')
+    ros_graph.spawn('driver', params, namespace=nh.NS)
+    client = ros_graph.client()
+    enabled = nh.subscribe_enabled(client)  # a late joiner: gets the latched state
+    node = f'{nh.NS}/axis_driver'
+
+    assert client.spin_until(lambda: enabled and enabled[-1] is False, 20.0)
+    reply = nh.trigger(client, f'{node}/set_zero')
+    assert reply.success, reply.message                   # disabled: allowed
+    reply = nh.set_bool(client, f'{node}/enable', True)
+    assert reply.success and client.spin_until(lambda: enabled[-1], 5.0)
+    reply = nh.trigger(client, f'{node}/set_zero')
+    assert not reply.success and 'disable' in reply.message
+    reply = nh.trigger(client, f'{node}/estop')
+    assert reply.success and client.spin_until(lambda: not enabled[-1], 5.0)
+    reply = nh.set_bool(client, f'{node}/enable', True)
+    assert not reply.success and 'fault latched (estop)' in reply.message
+    assert not enabled[-1]
+    reply = nh.trigger(client, f'{node}/reset_fault')
+    assert reply.success and 'estop' in reply.message
+    assert nh.set_bool(client, f'{node}/enable', True).success
+    assert client.spin_until(lambda: enabled[-1], 5.0)
+    # parameters: start-up ones are refused with a reason, live ones accepted
+    result = client.set_parameters(node, {'plant.carriage_mass_kg': 12.0})[0]
+    assert not result.successful and 'fixed at start-up' in result.reason
+    result = client.set_parameters(node, {'force_limit_n': 40.0})[0]
+    assert not result.successful and 'force_limit_n' in result.reason   # core rule: DAC max
+    assert client.set_parameters(node, {'watchdog_timeout_s': 0.5})[0].successful
+    states = client.subscribe(JointState, f'{nh.NS}/joint_states')
+    assert client.spin_until(lambda: len(states) > 10, 10.0)
+    assert all(math.isfinite(m.position[0]) and m.name == ['axis'] for m in states)

@@ -1,0 +1,157 @@
+"""
+SIGKILL of the controller (realtime and lockstep): fault, zero output, recovery without a jump.
+
+The driver's wall-clock watchdog zeroes the output and latches a fault; ``~/reset_fault`` +
+``~/enable`` + a controller restart recover without a position jump.
+
+Timing assertions and their tolerances:
+
+* the driver measures its own reaction on its monotonic clock: ``watchdog_overrun_s`` = trip
+  time - (last answered state's publish time + watchdog_timeout_s). The check runs every servo
+  period near the deadline, so on an idle host the overrun is below one period (the exact
+  bound is proven with controlled times in test_node_driver.py). Here the tolerance adds
+  :data:`STALL_S`: on this shared 2-core VM, with other suites running, a process is sometimes
+  not scheduled for 0.3-0.8 s (seen in the driver's own period maxima), and a stalled driver
+  trips late by that much;
+* the driver also reports the monotonic time of the trip (``fault_monotonic_s``):
+  CLOCK_MONOTONIC is one clock for every process of the host, so kill -> trip is measured
+  without the test's own lag, with the same tolerance; in realtime the stamp of the first
+  zero-force state (the driver's system clock) is checked too;
+* the test's own view (``enabled: false`` arriving) includes its executor working through a
+  2 kHz backlog on a loaded host: only a loose bound (:data:`END_TO_END_SLACK_S`).
+"""
+
+import time
+
+import node_helpers as nh
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+#: larger than the default 0.1 s: on this shared VM a process is sometimes descheduled for more
+#: than 0.1 s while other suites run, which would (correctly) trip the watchdog before the kill
+WATCHDOG_S = 0.4
+STALL_S = 1.0
+END_TO_END_SLACK_S = 5.0
+
+
+def _positions(recorder: nh.Recorder, start: int = 0, stop=None):
+    return (recorder.column('position', start, stop)[1],
+            recorder.column('effort', start, stop)[1])
+
+
+@pytest.mark.parametrize('mode', ['realtime', 'lockstep'])
+def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_graph, mode):
+    config = nh.axis_config({'shared.clock_mode': mode, 'driver.start_enabled': True,
+                             'driver.watchdog_timeout_s': WATCHDOG_S,
+                             'driver.plant.initial_position_m': 1e-6,
+                             # realtime on this host (not real-time): 25-60 % of the commands
+                             # act 2 or more samples late, which leaves PID + IMC 10-30 nm RMS
+                             # (README, realtime); PID alone holds to ~4 nm. This test is about
+                             # the watchdog, so realtime runs the PID alone.
+                             'controller.imc.enabled': mode == 'lockstep'})
+    period_s = config.shared.dt_s
+    noise_m = config.shared.encoder.effective[0]
+    params = nh.write_config(config, ros_graph.work_dir / f'{mode}.yaml')
+    client = ros_graph.client()
+    diagnostics = nh.Diagnostics(client)
+    enabled = nh.subscribe_enabled(client)
+    states = nh.Recorder(client, JointState, f'{nh.NS}/joint_states')
+    driver_name = f'{nh.NS}/axis_driver'
+    controller = ros_graph.spawn('controller', params, namespace=nh.NS)
+    driver = ros_graph.spawn('driver', params, namespace=nh.NS)
+    assert client.spin_until(lambda: enabled and enabled[-1] and len(states) > 2000, 40.0)
+    # a step of +100 nm first: the restarted controller will be handed this set-point again
+    # (transient-local history) and must not pull the axis back to it
+    target = 1.1e-6
+    lead_ns = 100_000_000 if mode == 'realtime' else 1_000_000_000
+    now_ns = (client.node.get_clock().now().nanoseconds if mode == 'realtime'
+              else int(states.column('position', len(states) - 1)[0][-1]))
+    controller_name = f'{nh.NS}/axis_controller'
+    n_step = len(states)
+    setpoints = nh.publish_setpoints(client, f'{nh.NS}/setpoint', [(now_ns + lead_ns, target)])
+    diagnostics.wait(controller_name, lambda v: float(v['target_m']) == target, 20.0)
+    arrived = states.find('position', lambda y: abs(y - target) < 5e-9, n_step)
+    assert client.spin_until(lambda: arrived() is not None
+                             and len(states) > arrived() + 1000, 20.0)
+    before, _ = _positions(states, arrived() + 400, arrived() + 1000)  # settled at the target
+    assert abs(np.mean(before) - target) < 25e-9
+
+    killed_at, killed_ns = time.monotonic(), time.time_ns()
+    controller.kill()  # SIGKILL
+    controller.wait()
+    n_kill = len(states)
+    assert client.spin_until(lambda: enabled and not enabled[-1], 5.0)
+    disabled_seen = enabled.times[-1]
+    nh.spin_for(client, 0.3)
+    values = diagnostics.wait(driver_name, lambda v: v['backend.fault'] == 'watchdog', 5.0)
+    # the driver's own measurement: tripped within one period (+ a stall) of the timeout
+    overrun = float(values['watchdog_overrun_s'])
+    assert 0.0 <= overrun <= period_s + STALL_S, overrun
+    # from the kill to the fault latched (CLOCK_MONOTONIC is one clock for all processes)
+    tripped_after = float(values['fault_monotonic_s']) - killed_at
+    assert 0.0 < tripped_after <= WATCHDOG_S + period_s + STALL_S, tripped_after
+    # seen from here (adds the test's own lag): enabled: false arrived, and from then on
+    # every state carries zero force
+    assert disabled_seen - killed_at <= WATCHDOG_S + STALL_S + END_TO_END_SLACK_S
+    stamps, effort = states.column('effort', n_kill)
+    nonzero = np.nonzero(effort != 0.0)[0]
+    first_zero = nonzero[-1] + 1 if len(nonzero) else 0
+    assert first_zero < len(effort), 'the output never went to zero'
+    if mode == 'realtime':  # stamps are the driver's clock (system time): the zero came in time
+        assert (stamps[first_zero] - killed_ns) * 1e-9 <= WATCHDOG_S + period_s + STALL_S
+    # latched: enabling is refused until the fault is reset
+    reply = nh.set_bool(client, f'{driver_name}/enable', True)
+    assert not reply.success and 'watchdog' in reply.message
+    # while faulted (disabled) the encoder zero may be set: the axis now reads ~0, and the old
+    # target (+1.1 um in the old frame) would be a 1.1 um jump
+    reply = nh.trigger(client, f'{driver_name}/set_zero')
+    assert reply.success, reply.message
+    nh.spin_for(client, 0.3)  # free-running states in the new frame (lockstep waits once enabled)
+    # recovery: reset the fault, enable, restart the controller. Lockstep: enable first, the
+    # driver waits (re-publishing its state) until the new controller answers - its first
+    # sample resets it at the measured position. Realtime: the controller first, then enable
+    # once it keeps up - the disabled -> enabled change resets it there; a Python process
+    # just started answers late for a while, and late commands upset a 2 kHz loop.
+    reply = nh.trigger(client, f'{driver_name}/reset_fault')
+    assert reply.success and 'watchdog' in reply.message
+    n_reset = len(states)
+    if mode == 'lockstep':
+        assert nh.set_bool(client, f'{driver_name}/enable', True).success
+    restarted = ros_graph.spawn('controller', params, namespace=nh.NS)
+    if mode == 'realtime':
+        diagnostics.wait(controller_name, lambda v: int(v['samples']) > 2000, 40.0,
+                         since=time.monotonic())
+        n_reset = len(states)
+        assert nh.set_bool(client, f'{driver_name}/enable', True).success
+
+    controlling = states.find('effort', lambda f: f != 0.0, n_reset)
+    assert client.spin_until(lambda: controlling() is not None, 40.0), (
+        f'{diagnostics.latest(driver_name)}\n{diagnostics.latest(controller_name)}\n'
+        f'{ros_graph.output(driver)[-1500:]}\n{ros_graph.output(restarted)[-1500:]}')
+    first = controlling()
+    assert client.spin_until(lambda: len(states) > first + 1000, 20.0)
+    held, _ = _positions(states, first - 100, first)  # disabled, just before
+    after, _ = _positions(states, first, first + 1000)
+    assert len(held) > 50 and enabled[-1] and setpoints.get_subscription_count() > 0
+    assert abs(np.mean(held)) < 200e-9   # the new zero, but for the released friction spring
+    values = diagnostics.wait(controller_name, lambda v: int(v['samples']) > 0, 5.0,
+                              since=time.monotonic())
+    assert int(values['history_dropped']) >= 1 and values['late_setpoints'] == '0'
+    # no jump when control resumes: a stale target would be a 1.1 um step. The excursion stays
+    # within twice the band the settled loop showed before the kill (never tighter than the
+    # encoder noise band: a restarted loop also passes the IMC warm-up and engage) plus the
+    # motion the disabled axis already had (released, the simulated axis rings at ~70 Hz with
+    # up to +-50 nm: the Dahl friction held over 100 us sub-steps injects energy; see report).
+    ringing = np.max(np.abs(held - np.mean(held)))
+    band = max(6.0 * noise_m + 10e-9, 2.0 * np.max(np.abs(before - np.mean(before)))) + ringing
+    shift = np.median(after) - np.mean(held)
+    assert abs(shift) < band / 2, f'settled {shift * 1e9:.1f} nm away (band {band * 1e9:.1f})'
+    if mode == 'lockstep':
+        # the whole excursion too. (Not in realtime: on a loaded host a restarted loop whose
+        # commands act 3+ samples late is upset for a while by the timing alone; the recovery
+        # logic is the same code in both modes, and lockstep is immune to the host's load.)
+        jump = np.max(np.abs(after - np.mean(held)))
+        assert jump < band, f'position jump {jump * 1e9:.1f} nm (band {band * 1e9:.1f} nm)'
