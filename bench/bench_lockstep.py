@@ -12,7 +12,6 @@ domain with the loopback profile like the tests; needs ``make venv``.
 """
 
 import argparse
-import os
 from pathlib import Path
 import shutil
 import statistics
@@ -33,20 +32,13 @@ from ros_harness import RosGraph  # noqa: E402
 NS = nh.NS
 
 
-def cpu_s(pid: int) -> float:
-    """Return user + system CPU time of a process [s]."""
-    with open(f'/proc/{pid}/stat', encoding='ascii') as stat:
-        fields = stat.read().rsplit(') ', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
 def measure(graph: RosGraph, diagnostics: nh.Diagnostics, procs: Dict[str, object],
             windows: int) -> Dict[str, float]:
     """Return the median tick rate, latency and CPU per tick over ``windows`` windows."""
     name = f'{NS}/axis_driver'
     diagnostics.wait(name, lambda v: v['started'] == 'True' and int(v['ticks']) > 1000, 60.0)
     start = diagnostics.wait(name, lambda v: True, 5.0, since=time.monotonic())
-    cpu0 = {k: cpu_s(p.pid) for k, p in procs.items()}
+    cpu0 = {k: nh.cpu_s(p.pid) for k, p in procs.items()}
     rates: List[float] = []
     p50: List[float] = []
     p99: List[float] = []
@@ -59,7 +51,7 @@ def measure(graph: RosGraph, diagnostics: nh.Diagnostics, procs: Dict[str, objec
     out = {'ticks_per_s': statistics.median(rates), 'rtt_p50_s': statistics.median(p50),
            'rtt_p99_s': statistics.median(p99)}
     for key, proc in procs.items():
-        out[f'cpu_us_per_tick.{key}'] = (cpu_s(proc.pid) - cpu0[key]) / max(ticks, 1) * 1e6
+        out[f'cpu_us_per_tick.{key}'] = (nh.cpu_s(proc.pid) - cpu0[key]) / max(ticks, 1) * 1e6
     return out
 
 

@@ -16,7 +16,6 @@ needs ``make venv``.
 """
 
 import argparse
-import os
 from pathlib import Path
 import shutil
 import sys
@@ -34,13 +33,6 @@ import node_helpers as nh  # noqa: E402, I100
 from ros_harness import RosGraph  # noqa: E402
 
 NS = nh.NS
-
-
-def cpu_s(pid: int) -> float:
-    """Return user + system CPU time of a process [s]."""
-    with open(f'/proc/{pid}/stat', encoding='ascii') as stat:
-        fields = stat.read().rsplit(') ', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def main() -> int:
@@ -74,12 +66,12 @@ def main() -> int:
             reply = nh.set_bool(client, f'{driver_name}/enable', True)
             assert reply.success, reply.message
             t0 = time.monotonic()
-            cpu0 = (cpu_s(driver.pid), cpu_s(controller.pid))
+            cpu0 = (nh.cpu_s(driver.pid), nh.cpu_s(controller.pid))
             nh.spin_for(client, args.seconds)
             states = nh.Recorder(client, JointState, f'{NS}/joint_states')
             client.spin_until(lambda: len(states) > 2200, 10.0)
             end = diagnostics.wait(driver_name, lambda v: True, 10.0, since=time.monotonic())
-            cpu1 = (cpu_s(driver.pid), cpu_s(controller.pid))
+            cpu1 = (nh.cpu_s(driver.pid), nh.cpu_s(controller.pid))
             wall = time.monotonic() - t0
             _, y = states.column('position', 200, 2200)
     finally:

@@ -27,12 +27,6 @@ from friction_drive_axis.processes import ros_env  # noqa: E402
 import ros_harness  # noqa: E402
 
 
-def cpu_seconds(pid: int) -> float:
-    """Return user + system CPU time of a process [s]."""
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
 def main() -> int:
     """Run the rates; print the table."""
     parser = argparse.ArgumentParser()
@@ -43,7 +37,8 @@ def main() -> int:
         domain, lease = ros_harness.lease_domain_id()
         os.environ.update(ros_env(domain, Path(tmp) / 'log'))
         os.close(lease)
-        import recorder_helpers as rh  # after the environment: rclpy reads it at init
+        import node_helpers as nh  # after the environment: rclpy reads it at init
+        import recorder_helpers as rh
         print(f'{"tick rate":>10} {"reached":>9} {"msgs/s":>9} {"received":>19} '
               f'{"missing":>8} {"recorder CPU":>13}')
         for rate in args.rates:
@@ -55,7 +50,7 @@ def main() -> int:
                 fixture = rh.spawn_fixture(graph, '--rate', str(rate), '--count', str(count),
                                            '--all-topics')
                 rh.wait_for_output(graph, fixture, 'publishing at', 60.0)
-                cpu0 = cpu_seconds(recorder.pid)
+                cpu0 = nh.cpu_s(recorder.pid)
                 text = rh.wait_for_output(graph, fixture, 'published', 120.0 + 3 * args.seconds)
                 wall = float(re.search(r'published \d+ in ([0-9.]+) s', text).group(1))
                 client = graph.client()
@@ -65,7 +60,7 @@ def main() -> int:
                     status = rh.recorder_status(client, diagnostics, key, count, 20.0)
                 except TimeoutError:
                     status = rh.recorder_status(client, diagnostics, key, 0, 5.0)
-                cpu = cpu_seconds(recorder.pid) - cpu0
+                cpu = nh.cpu_s(recorder.pid) - cpu0
                 received = sum(int(status.get(f'count {rh.NAMESPACE}/{t}', 0))
                                for t in ('joint_states', 'joint_command', 'controller_state'))
                 missing = int(status.get(f'missing {rh.NAMESPACE}/joint_states', 0))

@@ -15,7 +15,6 @@ Needs ``make venv``; runs on a leased ROS domain with the loopback profile like 
 """
 
 import argparse
-import os
 from pathlib import Path
 import statistics
 import sys
@@ -31,6 +30,7 @@ from friction_drive_axis.share import config_path
 from std_srvs.srv import Trigger
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))
+import node_helpers as nh  # noqa: E402, I100
 from ros_harness import RosClient, RosGraph  # noqa: E402, I100
 
 NS = '/axis'
@@ -50,13 +50,6 @@ def statuses(client: RosClient, received: List[DiagnosticArray], name: str, coun
         return len(found) >= count
     client.spin_until(enough, timeout_s)
     return found
-
-
-def cpu_s(pid: int) -> float:
-    """Return user + system CPU time of a process [s]."""
-    with open(f'/proc/{pid}/stat', encoding='ascii') as stat:
-        fields = stat.read().rsplit(') ', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def tick_rate(client: RosClient, diags: List[DiagnosticArray], windows: int) -> float:
@@ -90,9 +83,9 @@ def main() -> int:
         seq = graph.spawn('step_sequencer', params=params, namespace=NS)
         client.wait_for_service(Trigger, f'{NS}/step_sequencer/step_forward', 30.0)
         statuses(client, diags, f'{NS}/step_sequencer', 1)  # it takes samples by now
-        c0, s0 = cpu_s(seq.pid), statuses(client, diags, f'{NS}/axis_driver', 1)[0]
+        c0, s0 = nh.cpu_s(seq.pid), statuses(client, diags, f'{NS}/axis_driver', 1)[0]
         with_seq = tick_rate(client, diags, args.windows)
-        c1, s1 = cpu_s(seq.pid), statuses(client, diags, f'{NS}/axis_driver', 1)[0]
+        c1, s1 = nh.cpu_s(seq.pid), statuses(client, diags, f'{NS}/axis_driver', 1)[0]
         samples = int(s1['ticks']) - int(s0['ticks'])
         print(f'lockstep, + step_sequencer (idle):       {with_seq:7.0f} ticks/s '
               f'({100.0 * (with_seq / alone - 1.0):+.0f} %)')

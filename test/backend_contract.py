@@ -7,11 +7,12 @@ against the simulated backend and the CAN backend.
 """
 
 import math
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 from friction_drive_axis.core.config import DriverConfig, SharedConfig
 from friction_drive_axis.core.errors import BackendError, BackendStateError, \
     BackendTimeoutError
+from friction_drive_axis.core.plant import FrictionDrivePlant
 from friction_drive_axis.core.schema import from_flat
 from friction_drive_axis.hardware.backend import AxisBackend, Feedback
 import pytest
@@ -25,6 +26,32 @@ def contract_configs(**driver_overrides: Any):
     flat = {'watchdog_timeout_s': WATCHDOG_S, 'force_limit_n': FORCE_LIMIT_N}
     flat.update(driver_overrides)
     return SharedConfig(), from_flat(DriverConfig, flat)
+
+
+def assert_follows_the_plant(backend: AxisBackend, plant: FrictionDrivePlant,
+                             forces: Sequence[float]) -> None:
+    """
+    Drive an open, enabled backend and a bare plant alike; assert the same samples throughout.
+
+    The backend is closed and re-opened at tick 100, estopped, reset and re-enabled at tick 200:
+    none of it reseeds the noise stream, so every read equals the plant's output.
+    """
+    for k, f in enumerate(forces):
+        if k == 100:
+            backend.close()
+            backend.open()
+            backend.enable()
+        if k == 200:
+            backend.estop()
+            backend.reset_fault()
+            backend.enable()
+        fb = backend.read()
+        assert fb.counts == plant.output_counts()
+        assert fb.position_m == plant.output()
+        assert fb.tick == plant.tick
+        assert backend.write_command(f, 0.0) == backend.dac.applied_force_n(f)
+        plant.apply(f)
+    assert backend.read().position_m == plant.output()
 
 
 class BackendContract:

@@ -5,6 +5,8 @@ Everything here runs on top of ``ros_harness`` (a leased domain, separate proces
 clients as ``ros2 service call`` / ``ros2 param set`` would use).
 """
 
+from dataclasses import dataclass
+import os
 from pathlib import Path
 import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
@@ -18,6 +20,7 @@ from friction_drive_axis.core.plans import StepPlan
 from friction_drive_axis.core.plant import FrictionDrivePlant
 from friction_drive_axis.core.servo import AxisController
 from friction_drive_axis.core.setpoints import SetpointSchedule
+from friction_drive_axis.core.simulation import simulate, SimulationResult
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.qos import DEEP_READER_QOS, ENABLED_QOS, SETPOINT_QOS
 from friction_drive_axis.share import config_path
@@ -202,6 +205,58 @@ class Diagnostics:
         return self.latest(name, since)
 
 
+@dataclass
+class LockstepRun:
+    """A lockstep run of driver + controller and the offline simulation it must equal."""
+
+    sim: SimulationResult
+    period_ns: int
+    client: Any
+    diagnostics: Diagnostics
+    controller: Any
+    driver: Any
+    recorders: Dict[str, Recorder]
+
+    def tick_arrays(self) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return position, applied force (joint_states) and command (joint_command) per tick.
+
+        :raises AssertionError: a tick of the simulation is missing (see :func:`tick_arrays`).
+        """
+        states = self.recorders['joint_states'].messages()
+        commands = self.recorders['joint_command'].messages()
+        ticks = self.sim.ticks
+        return (tick_arrays(states, self.period_ns, ticks, 'position'),
+                tick_arrays(states, self.period_ns, ticks, 'effort'),
+                tick_arrays(commands, self.period_ns, ticks, 'effort'))
+
+
+def start_lockstep_run(graph, config: AxisConfig, plan: StepPlan, params_name: str,
+                       topics: Sequence[str] = ('joint_states', 'joint_command')
+                       ) -> LockstepRun:
+    """
+    Simulate ``plan`` offline, then start it on the graph the sequencer's way.
+
+    The set-points are published (reliable, keep-all, transient-local) to a controller that
+    holds all of them before deep recorders of ``topics`` subscribe and the driver starts (in
+    lockstep, with ``driver.start_subscribers`` counting this client, they see t = 0).
+
+    :param params_name: the parameters file written into the graph's work folder.
+    """
+    sim = simulate(config, plan)
+    params = write_config(config, graph.work_dir / params_name)
+    client = graph.client()
+    diagnostics = Diagnostics(client)
+    publish_plan(client, f'{NS}/setpoint', plan)
+    controller = graph.spawn('controller', params, namespace=NS)
+    diagnostics.wait(f'{NS}/axis_controller',
+                     lambda v: v['setpoints_pending'] == str(len(plan.steps)), 30.0)
+    recorders = {t: Recorder(client, JointState, f'{NS}/{t}') for t in topics}
+    driver = graph.spawn('driver', params, namespace=NS)
+    return LockstepRun(sim, config.shared.period_ns, client, diagnostics, controller, driver,
+                       recorders)
+
+
 def trigger(client, name: str) -> Trigger.Response:
     """Call a Trigger service."""
     return client.call_service(Trigger, name, Trigger.Request())
@@ -210,6 +265,13 @@ def trigger(client, name: str) -> Trigger.Response:
 def set_bool(client, name: str, value: bool) -> SetBool.Response:
     """Call a SetBool service."""
     return client.call_service(SetBool, name, SetBool.Request(data=value))
+
+
+def cpu_s(pid: int) -> float:
+    """Return user + system CPU time of a process [s] (from ``/proc/PID/stat``)."""
+    with open(f'/proc/{pid}/stat', encoding='ascii') as stat:
+        fields = stat.read().rsplit(') ', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def spin_for(client, seconds: float) -> None:

@@ -8,7 +8,8 @@ from friction_drive_axis.bag.recorded import load_run
 from friction_drive_axis.bag.recording import Recording
 from friction_drive_axis.bag.rosbag2_yaml import QosProfile
 from friction_drive_axis.bag.simulated import write_simulated_bag
-from friction_drive_axis.bag.steps import analyse_run, COMPARED_FIELDS, segments
+from friction_drive_axis.bag.steps import analyse_run, COMPARED_FIELDS
+from friction_drive_axis.bag.time_bases import segments
 from friction_drive_axis.core.errors import BagError
 from friction_drive_axis.core.params_file import load_params_file
 from friction_drive_axis.core.plans import make_plan, PlannedStep, StepPlan

@@ -3,6 +3,7 @@
 import math
 import time
 
+from backend_contract import assert_follows_the_plant
 import can
 from can_helpers import can_driver, closed_loop, fresh_channel
 from friction_drive_axis.core.config import AxisConfig, DriverConfig, SharedConfig
@@ -62,23 +63,7 @@ def test_noise_stream_survives_reopen_estop_and_reset_like_the_sim_backend():
     backend = CanBackend(shared, driver)
     backend.open()
     backend.enable()
-    for k in range(300):
-        if k == 100:
-            backend.close()
-            backend.open()
-            backend.enable()
-        if k == 200:
-            backend.estop()
-            backend.reset_fault()
-            backend.enable()
-        fb = backend.read()
-        assert fb.counts == plant.output_counts()
-        assert fb.position_m == plant.output()
-        assert fb.tick == plant.tick
-        f = 0.2 * ((k * 7) % 11 - 5)
-        assert backend.write_command(f, 0.0) == backend.dac.applied_force_n(f)
-        plant.apply(f)
-    assert backend.read().position_m == plant.output()
+    assert_follows_the_plant(backend, plant, [0.2 * ((k * 7) % 11 - 5) for k in range(300)])
     backend.close()
 
 

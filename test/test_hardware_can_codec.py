@@ -6,10 +6,11 @@ from friction_drive_axis.core.config import SharedConfig
 from friction_drive_axis.core.encoder import Encoder
 from friction_drive_axis.core.errors import BackendError, ConfigurationError
 from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.hardware.axis_io_codec import (AxisIoCodec, Command, crc8_sae_j1850,
-                                                        frame_bits_worst_case,
-                                                        frame_layout_markdown, FrameError,
-                                                        load_database)
+from friction_drive_axis.hardware.axis_io_codec import AxisIoCodec, Command, FrameError
+from friction_drive_axis.hardware.axis_io_dbc import load_database
+from friction_drive_axis.hardware.axis_io_layout import frame_bits_worst_case, \
+    frame_layout_markdown
+from friction_drive_axis.hardware.can_crc import crc8_sae_j1850
 import pytest
 
 OTHER_DBC = """VERSION ""
@@ -59,7 +60,7 @@ def test_command_frame_literal_bytes():
     assert data.hex() == '2efbff010198'
     assert c.decode_command(data) == Command(-1234, True, 1)
     assert c.encode_command(0, False, 0)[:5] == bytes(5)
-    assert c.command_id == 0x201 and c.command_dlc == 6 and not c.command_extended
+    assert c.command.frame_id == 0x201 and c.command.dlc == 6 and not c.command.is_extended
 
 
 def test_feedback_frame_literal_bytes():
@@ -77,7 +78,7 @@ def test_feedback_frame_literal_bytes():
     assert warn.counts == 100_000_000 and warn.enabled is False
     assert warn.warnings == ('FB_CMD_TIMEOUT', 'FB_CMD_ERROR') and warn.faults == ()
     assert warn.counter == 255
-    assert c.feedback_id == 0x181 and c.feedback_dlc == 8
+    assert c.feedback.frame_id == 0x181 and c.feedback.dlc == 8
 
 
 def test_wrong_length_and_bad_checksum_are_frame_errors():
@@ -160,8 +161,8 @@ def test_names_not_in_the_dbc_are_configuration_errors():
 
 def test_ids_are_parameters_and_extended_ids_cover_four_id_bytes():
     c = codec(**{'command.frame_id': 0x18FF0102, 'feedback.frame_id': 0x281})
-    assert c.command_id == 0x18FF0102 and c.command_extended
-    assert c.feedback_id == 0x281 and not c.feedback_extended
+    assert c.command.frame_id == 0x18FF0102 and c.command.is_extended
+    assert c.feedback.frame_id == 0x281 and not c.feedback.is_extended
     data = c.encode_command(1, True, 2)
     assert data[5] == crc8_bitwise(bytes.fromhex('0201ff18') + data[:5] + b'\x00')
 
@@ -181,7 +182,7 @@ def test_another_modules_dbc_through_parameters_only(tmp_path):
     shared = from_flat(SharedConfig, {'encoder.preset': '1nm', 'position_min_m': -5.0,
                                       'position_max_m': 5.0})
     c = codec(shared, **flat)
-    assert c.command_extended and c.command_id == 2164261378 & 0x1FFFFFFF
+    assert c.command.is_extended and c.command.frame_id == 2164261378 & 0x1FFFFFFF
     assert c.command_counter_modulus == 16 and c.feedback_counter_modulus == 16
     data = c.encode_command(-2, True, 17)
     assert data == bytes.fromhex('fffe0101')     # big endian int16, Power_On, Alive 1

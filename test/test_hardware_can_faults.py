@@ -9,7 +9,7 @@ from friction_drive_axis.core.errors import BackendError, BackendTimeoutError
 from friction_drive_axis.core.plant import FrictionDrivePlant
 from friction_drive_axis.core.schema import from_flat
 from friction_drive_axis.hardware.can_backend import CanBackend
-from friction_drive_axis.hardware.can_sim_device import FaultInjectingBus
+from friction_drive_axis.hardware.can_fault_bus import FaultInjectingBus
 import pytest
 
 STALE = 3

@@ -1,6 +1,6 @@
 """The simulated backend: the backend contract, plus what only the simulation can show."""
 
-from backend_contract import BackendContract, contract_configs
+from backend_contract import assert_follows_the_plant, BackendContract, contract_configs
 from friction_drive_axis.core.config import DriverConfig, SharedConfig
 from friction_drive_axis.core.errors import ConfigurationError
 from friction_drive_axis.core.plant import FrictionDrivePlant
@@ -39,22 +39,7 @@ def test_backend_equals_plant_and_noise_stream_survives_reopen():
     backend = SimBackend(shared, driver)
     backend.open()
     backend.enable()
-    forces = [0.01 * ((k * 7) % 11 - 5) for k in range(400)]
-    for k, f in enumerate(forces):
-        if k == 100:
-            backend.close()
-            backend.open()
-            backend.enable()
-        if k == 200:
-            backend.estop()
-            backend.reset_fault()
-            backend.enable()
-        fb = backend.read()
-        assert fb.position_m == plant.output()
-        assert fb.counts == plant.output_counts()
-        backend.write_command(f, 0.0)
-        plant.apply(f)
-    assert backend.read().position_m == plant.output()
+    assert_follows_the_plant(backend, plant, [0.01 * ((k * 7) % 11 - 5) for k in range(400)])
 
 
 def test_velocity_is_backward_difference():

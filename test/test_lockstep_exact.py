@@ -9,12 +9,10 @@ the offline simulation with ``np.array_equal``: any difference in the last bit f
 """
 
 from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.simulation import simulate
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
 import node_helpers as nh
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -30,21 +28,12 @@ def test_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
         'shared.encoder.preset': '16nm'})
     assert config.shared.encoder.effective[0] > 0.0  # noise on
     plan = make_plan(step_sizes('reverse', 25e-9, 3), 0.3, start_s=0.1)
-    sim = simulate(config, plan)
+    run = nh.start_lockstep_run(ros_graph, config, plan, 'exact.yaml',
+                                ('joint_states', 'joint_command', 'controller_state'))
+    sim, client, controller, driver = run.sim, run.client, run.controller, run.driver
+    states, commands, records = run.recorders.values()
     ticks = sim.ticks
     period_ns = config.shared.period_ns
-    params = nh.write_config(config, ros_graph.work_dir / 'exact.yaml')
-
-    client = ros_graph.client()
-    diagnostics = nh.Diagnostics(client)
-    nh.publish_plan(client, f'{nh.NS}/setpoint', plan)
-    controller = ros_graph.spawn('controller', params, namespace=nh.NS)
-    diagnostics.wait(f'{nh.NS}/axis_controller',
-                     lambda v: v['setpoints_pending'] == str(len(plan.steps)), 30.0)
-    states = nh.Recorder(client, JointState, f'{nh.NS}/joint_states')
-    commands = nh.Recorder(client, JointState, f'{nh.NS}/joint_command')
-    records = nh.Recorder(client, JointState, f'{nh.NS}/controller_state')
-    driver = ros_graph.spawn('driver', params, namespace=nh.NS)
 
     last_ns = (ticks - 1) * period_ns
 
@@ -54,9 +43,7 @@ def test_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
         f'{len(states)}/{len(commands)}/{len(records)} of {ticks} samples\n'
         + ros_graph.output(driver)[-2000:] + ros_graph.output(controller)[-2000:])
 
-    y = nh.tick_arrays(states.messages(), period_ns, ticks, 'position')
-    applied = nh.tick_arrays(states.messages(), period_ns, ticks, 'effort')
-    command = nh.tick_arrays(commands.messages(), period_ns, ticks, 'effort')
+    y, applied, command = run.tick_arrays()
     assert np.array_equal(y, sim.y_m), f'position differs first at tick {_first(y, sim.y_m)}'
     assert np.array_equal(command, sim.command_n), (
         f'command differs first at tick {_first(command, sim.command_n)}')

@@ -10,13 +10,11 @@ encoder noise on, fixed seed, set-points published the sequencer's way before th
 
 from friction_drive_axis.core.params_file import load_params_file, with_overrides
 from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.simulation import simulate
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.share import config_path
 import node_helpers as nh
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -32,20 +30,11 @@ def test_can_backend_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
     assert config.driver.backend == 'can' and config.driver.can.simulated_device
     assert config.driver.plant.friction.model == 'dahl'
     plan = make_plan(step_sizes('reverse', 25e-9, 2), 0.25, start_s=0.05)
-    sim = simulate(config, plan)
+    run = nh.start_lockstep_run(ros_graph, config, plan, 'can_exact.yaml')
+    sim, client, controller, driver = run.sim, run.client, run.controller, run.driver
+    diagnostics = run.diagnostics
+    states, commands = run.recorders.values()
     ticks = sim.ticks
-    period_ns = config.shared.period_ns
-    params = nh.write_config(config, ros_graph.work_dir / 'can_exact.yaml')
-
-    client = ros_graph.client()
-    diagnostics = nh.Diagnostics(client)
-    nh.publish_plan(client, f'{nh.NS}/setpoint', plan)
-    controller = ros_graph.spawn('controller', params, namespace=nh.NS)
-    diagnostics.wait(f'{nh.NS}/axis_controller',
-                     lambda v: v['setpoints_pending'] == str(len(plan.steps)), 30.0)
-    states = nh.Recorder(client, JointState, f'{nh.NS}/joint_states')
-    commands = nh.Recorder(client, JointState, f'{nh.NS}/joint_command')
-    driver = ros_graph.spawn('driver', params, namespace=nh.NS)
 
     stamps = {'states': set(), 'commands': set()}
     decoded = {'states': 0, 'commands': 0}
@@ -61,9 +50,7 @@ def test_can_backend_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
         f'{len(stamps["states"])}/{len(stamps["commands"])} of {ticks} samples\n'
         + ros_graph.output(driver)[-2000:] + ros_graph.output(controller)[-2000:])
 
-    y = nh.tick_arrays(states.messages(), period_ns, ticks, 'position')
-    applied = nh.tick_arrays(states.messages(), period_ns, ticks, 'effort')
-    command = nh.tick_arrays(commands.messages(), period_ns, ticks, 'effort')
+    y, applied, command = run.tick_arrays()
     assert np.array_equal(y, sim.y_m), (f'position differs first at tick {_first(y, sim.y_m)}\n'
                                         + ros_graph.output(driver)[-3000:])
     assert np.array_equal(command, sim.command_n), (

@@ -4,9 +4,10 @@ The bag report as data, text table, CSV and one self-contained HTML page.
 :func:`report_data` is the JSON document (SI units, ``null`` for missing values):
 the bag (topics, counts, warnings, configuration source), the steps (recomputed metrics, live
 metrics and the fields where they differ), the summaries per controller, the Delta-t removed by
-the IMC, the loop timing. :func:`format_table` renders the steps in nm and ms;
-:func:`write_csv` writes ``steps.csv`` and ``summary.csv``; :func:`write_html` writes the
-report with every figure embedded as a base64 PNG.
+the IMC, the loop timing. :func:`format_table` renders the steps in nm and ms (the table of
+:mod:`~friction_drive_axis.bag.step_table`); :func:`write_csv` writes ``steps.csv`` and
+``summary.csv``; :func:`write_html` writes the report with every figure embedded as a base64
+PNG.
 """
 
 import base64
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 from friction_drive_axis import __version__
+from friction_drive_axis.bag.step_table import fixed, metrics_table
 from friction_drive_axis.bag.steps import AnalysedStep, Analysis
 from friction_drive_axis.bag.timing import LoopTiming
 from matplotlib.figure import Figure
@@ -78,29 +80,12 @@ def report_data(analysis: Analysis, timing: LoopTiming,
     return out
 
 
-def _f(x: float, scale: float, width: int, digits: int, signed: bool = False) -> str:
-    if not isinstance(x, float) or not math.isfinite(x):
-        return f'{"-":>{width}}'
-    return f'{x * scale:>{"+" if signed else ""}{width}.{digits}f}'
-
-
 def format_table(steps: Sequence[AnalysedStep]) -> str:
-    """Render the steps in nm and ms, one line each."""
-    head = (f'{"plan":>4} {"step":>4} {"ctrl":>7} {"size nm":>8} {"t10 ms":>7} {"t50 ms":>7} '
-            f'{"t90 ms":>7} {"settle ms":>9} {"over nm":>7} {"ss err nm":>9} {"ss rms nm":>9} '
-            f'{"dt ms":>7}  resolved  live')
-    rows = [head]
-    for s in steps:
-        m = s.metrics
-        live = '-' if s.live is None else ('same' if not s.mismatches() else 'DIFFERS')
-        rows.append(
-            f'{s.plan_id:>4} {s.step_id:>4} {s.controller:>7} {_f(m.size_m, 1e9, 8, 1, True)} '
-            f'{_f(m.t10_s, 1e3, 7, 1)} {_f(m.t50_s, 1e3, 7, 1)} {_f(m.t90_s, 1e3, 7, 1)} '
-            f'{_f(m.settling_time_s, 1e3, 9, 1)} {_f(m.overshoot_m, 1e9, 7, 2)} '
-            f'{_f(m.steady_state_error_mean_m, 1e9, 9, 2)} '
-            f'{_f(m.steady_state_error_rms_m, 1e9, 9, 2)} {_f(m.delay_s, 1e3, 7, 1)}  '
-            f'{"yes" if m.resolved else "NO":>8}  {live}')
-    return '\n'.join(rows)
+    """Render the analysed steps in nm and ms, one line each, compared with the live metrics."""
+    return metrics_table(
+        [s.metrics for s in steps], f'{"plan":>4} {"step":>4} {"ctrl":>7}',
+        [f'{s.plan_id:>4} {s.step_id:>4} {s.controller:>7}' for s in steps],
+        ['-' if s.live is None else ('same' if not s.mismatches() else 'DIFFERS') for s in steps])
 
 
 def format_summary(analysis: Analysis) -> str:
@@ -110,9 +95,9 @@ def format_summary(analysis: Analysis) -> str:
         if controller == 'all' and len(analysis.by_controller()) < 2:
             continue
         lines.append(f'{controller}: {int(s["steps"])} steps, median t50 '
-                     f'{_f(s["median_t50_s"], 1e3, 0, 1).strip()} ms, median dt '
-                     f'{_f(s["median_delay_s"], 1e3, 0, 1).strip()} ms, median ss RMS '
-                     f'{_f(s["median_steady_state_error_rms_m"], 1e9, 0, 2).strip()} nm, '
+                     f'{fixed(s["median_t50_s"], 1e3, 0, 1).strip()} ms, median dt '
+                     f'{fixed(s["median_delay_s"], 1e3, 0, 1).strip()} ms, median ss RMS '
+                     f'{fixed(s["median_steady_state_error_rms_m"], 1e9, 0, 2).strip()} nm, '
                      f'resolved {s["resolved_fraction"] * 100:.0f} %')
     removed = analysis.delay_removed_fraction()
     if math.isfinite(removed):

@@ -7,15 +7,16 @@ non-primitive field types of a definition, in sorted order, each written once (r
 ``MessageDefinitionCache::get_full_text``). The ``.msg`` files are the installed ones under
 ``<prefix>/share/<pkg>/msg/`` of the prefixes on ``AMENT_PREFIX_PATH`` (this Python's prefix
 last), so no ROS import is needed; the RIHS01 type hash comes from the ``.json`` file rosidl
-installs beside each ``.msg``.
+installs beside each ``.msg``. Only :func:`message_class` imports a generated message module.
 """
 
+import importlib
 import json
 import os
 from pathlib import Path
 import re
 import sys
-from typing import Dict, List, Optional, Sequence, Set, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Set, Tuple
 
 from friction_drive_axis.core.errors import AxisError
 
@@ -53,6 +54,12 @@ def split_type_name(type_name: str) -> Tuple[str, str, str]:
         raise DefinitionNotFoundError(f'{type_name!r} is not a ROS message type name '
                                       '(expected pkg/msg/Type)')
     return match.group(1), (match.group(2) or 'msg/').rstrip('/'), match.group(3)
+
+
+def message_class(type_name: str) -> Any:
+    """Import the Python class of ``pkg/msg/Type``."""
+    package, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
 def parse_dependencies(text: str, package: str) -> List[str]:

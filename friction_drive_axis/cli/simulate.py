@@ -18,10 +18,10 @@ import sys
 import time
 from typing import Any, Dict, List, Optional
 
+from friction_drive_axis.bag.step_table import metrics_table
 from friction_drive_axis.cli.common import dump_json, EXIT_OK, fail, load_config
 from friction_drive_axis.core.config import AxisConfig
 from friction_drive_axis.core.errors import AxisError
-from friction_drive_axis.core.metrics import StepMetrics
 from friction_drive_axis.core.params_file import with_overrides
 from friction_drive_axis.core.plans import make_plan, PATTERNS, step_sizes
 from friction_drive_axis.core.schema import to_flat
@@ -77,21 +77,6 @@ def apply_arguments(config: AxisConfig, args: argparse.Namespace) -> AxisConfig:
     return with_overrides(config, overrides)
 
 
-def format_table(metrics: List[StepMetrics]) -> str:
-    """Render step metrics in nm and ms."""
-    head = (f'{"step":>4} {"size nm":>8} {"t10 ms":>7} {"t50 ms":>7} {"t90 ms":>7} '
-            f'{"settle ms":>9} {"over nm":>7} {"ss err nm":>9} {"ss rms nm":>9} '
-            f'{"dt ms":>7}  resolved')
-    rows = [head]
-    for m in metrics:
-        rows.append(f'{m.index + 1:>4} {m.size_m * 1e9:>+8.1f} {m.t10_s * 1e3:>7.1f} '
-                    f'{m.t50_s * 1e3:>7.1f} {m.t90_s * 1e3:>7.1f} {m.settling_time_s * 1e3:>9.1f} '
-                    f'{m.overshoot_m * 1e9:>7.2f} {m.steady_state_error_mean_m * 1e9:>9.2f} '
-                    f'{m.steady_state_error_rms_m * 1e9:>9.2f} {m.delay_s * 1e3:>7.1f}  '
-                    f'{"yes" if m.resolved else "NO"}')
-    return '\n'.join(rows)
-
-
 def config_summary(config: AxisConfig, controller: str) -> Dict[str, Any]:
     """Return the few settings a reader of the output needs."""
     noise, resolution = config.shared.encoder.effective
@@ -130,7 +115,8 @@ def main(argv: Optional[List[str]] = None) -> int:
                          'steps': [m.as_dict() for m in case.metrics],
                          'summary': case.summary, 'wall_time_s': wall}))
     else:
-        print(format_table(case.metrics))
+        print(metrics_table(case.metrics, f'{"step":>4}',
+                            [f'{m.index + 1:>4}' for m in case.metrics]))
         s = case.summary
         print(f'median t50 {s["median_t50_s"] * 1e3:.1f} ms, median dt '
               f'{s["median_delay_s"] * 1e3:.1f} ms, median ss RMS '

@@ -233,3 +233,40 @@ def _build(cls: Type[S], local: Mapping[str, Any], path: str, prefix: str,
         if err.field.startswith(prefix + path):
             raise
         raise ConfigurationError(prefix + path + err.field, err.value, err.allowed) from None
+
+
+def _markdown_value(value: Any) -> str:
+    if isinstance(value, tuple):
+        return '[' + ', '.join(f'{v:g}' if isinstance(v, float) else str(v) for v in value) + ']'
+    if isinstance(value, float):
+        return f'{value:g}'
+    if isinstance(value, str):
+        return f'`{value}`' if value else "`''`"
+    return str(value)
+
+
+def markdown_table(cls: Type[Section], skip: Tuple[str, ...] = (), prefix: str = '') -> str:
+    """
+    Render the parameters of a section as a Markdown table (name, default, unit, range, text).
+
+    :param cls: the section class.
+    :param skip: name prefixes to leave out (a nested section documented elsewhere).
+    :param prefix: prefix of the names as a node declares them (e.g. ``can.``).
+    """
+    rows = ['| parameter | default | unit | range | description |', '|---|---|---|---|---|']
+    for leaf in leaves(cls):
+        if leaf.name.startswith(skip):
+            continue
+        spec = leaf.spec
+        if spec.choices is not None:
+            allowed = ' \\| '.join(spec.choices)
+        elif spec.low is not None and spec.high is not None:
+            low, high = ((int(spec.low), int(spec.high)) if leaf.value_type is int
+                         else (f'{spec.low:g}', f'{spec.high:g}'))
+            allowed = f'{low} … {high}'
+        else:
+            allowed = ''
+        text = spec.description + (' (read-only)' if spec.read_only else '')
+        rows.append(f'| `{prefix}{leaf.name}` | {_markdown_value(leaf.default)} | {spec.unit} | '
+                    f'{allowed} | {text} |')
+    return '\n'.join(rows)

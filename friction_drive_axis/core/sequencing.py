@@ -1,8 +1,10 @@
 """
-The step sequencer's logic, ROS-free: plans, set-point timing, step windows and their metrics.
+The step sequencer's logic, ROS-free: requests, set-point timing and the life of a job.
 
 Plans start from the current set-point; the :class:`~core.step_report.StepReport` of every
-finished step becomes a step event and a one-line reply.
+finished step becomes a step event and a one-line reply. The job state and the actions handed
+out are in :mod:`core.sequencer_jobs`, the step windows and their metrics in
+:mod:`core.step_windows`.
 
 Time base: the stamps of the samples fed to :meth:`StepSequencer.on_sample` (the driver's
 ``joint_states``: sim time ``t_k = k * period`` in lockstep, the node clock in realtime), as
@@ -14,118 +16,28 @@ time base; each set-point is handed out for publishing when the latest sample re
 effective time minus ``lead``. A set-point the sequencer itself would hand out less than half a
 lead ahead (its input stalled) is re-timed: it and every later step move to ``lead`` after the
 latest sample, and the re-timing is counted.
-
-Step windows, on which the metrics are computed with :func:`core.metrics.analyse_steps`:
-
-* a plan step (``~/run``): ``[step time, next step time)``; the last one ends after its dwell;
-* a single step (``~/step_forward``, ``~/step_reverse``, ``~/move_to``): the window ends when its
-  steady-state part (the last ``steady_state_fraction``) starts after the settle was confirmed
-  and spans at least ``baseline_s``: ``L = max(t_confirmed / (1 - fraction), baseline_s /
-  fraction)`` with ``t_confirmed = settling time + settle_dwell_s``, rounded up to a tick, at
-  most ``settle_timeout_s`` (then the step has *timed out* if it never settled).
-
-A step's metrics are those :func:`analyse_steps` gives for it over the whole recording with the
-windows of its plan: it is called on the samples from the previous step's baseline on, with the
-previous and the current window (``resolved`` and ``first_after_reversal`` depend on the
-previous step only), once the samples reach the window end plus half the transient smoothing.
-Sample times are ``ns_to_s(stamp_ns)``. An analysis of a recording that does the same (see
-:func:`core.step_report.windows_of`) gets the same numbers, bit for bit.
 """
 
-from dataclasses import dataclass, replace
 import math
-from typing import Dict, List, Optional, Sequence, Tuple, Union
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from friction_drive_axis.core.config import SequencerConfig, SharedConfig
 from friction_drive_axis.core.errors import CommandRejectedError
-from friction_drive_axis.core.metrics import analyse_steps, StepMetrics, StepWindow
 from friction_drive_axis.core.plans import make_plan, step_sizes
 from friction_drive_axis.core.sample_buffer import SampleBuffer
-from friction_drive_axis.core.step_report import (format_length, format_ms, format_step_reply,
-                                                  StepReport)
-from friction_drive_axis.core.timebase import ns_to_s
-import numpy as np
+from friction_drive_axis.core.sequencer_jobs import (Action, Job, JobFinished, JobStarted,
+                                                     JobStep, SetpointCommand)
+from friction_drive_axis.core.step_report import format_length
+from friction_drive_axis.core.step_windows import SETTLE_CHECK_S, StepMeter
+from friction_drive_axis.core.timebase import NS_PER_S
 
-NS_PER_S = 1_000_000_000
+__all__ = ['Action', 'HOLD_MEAN_S', 'IDLE_KEEP_S', 'JobFinished', 'JobStarted',
+           'SETTLE_CHECK_S', 'SetpointCommand', 'StepSequencer']
+
 #: the current set-point before any was sent: the mean measured position over this span
 HOLD_MEAN_S = 0.01
 #: samples kept while no job runs (baseline and hold position of the next job)
 IDLE_KEEP_S = 0.25
-#: how often a single step is checked for having settled (sample time)
-SETTLE_CHECK_S = 0.005
-
-KINDS = ('run', 'step', 'move')
-
-
-@dataclass(frozen=True)
-class SetpointCommand:
-    """A set-point to publish now: ``target_m`` takes effect at ``time_ns``."""
-
-    time_ns: int
-    target_m: float
-    step_id: int  #: the step it starts, -1 for a cancellation (holds the previous target)
-
-
-@dataclass(frozen=True)
-class JobStarted:
-    """An accepted request: what will run."""
-
-    plan_id: int
-    kind: str
-    steps: int
-    first_stamp_ns: int
-    duration_s: float  #: axis time from now to the end of the last window (single: at most)
-    message: str
-
-
-@dataclass(frozen=True)
-class JobFinished:
-    """A job that ended: its reports and the one-line result."""
-
-    plan_id: int
-    kind: str
-    success: bool
-    message: str
-    reports: Tuple[StepReport, ...]
-
-
-Action = Union[SetpointCommand, StepReport, JobFinished]
-
-
-@dataclass
-class _Step:
-    step_id: int
-    index: int
-    size_m: float
-    target_m: float
-    time_ns: int
-    published: bool = False
-
-
-@dataclass
-class _Job:
-    plan_id: int
-    kind: str
-    start_m: float
-    steps: List[_Step]
-    dwell_ns: Optional[int]   # None: a single step whose window ends when it has settled
-    current: int = 0          # first step whose window is still open
-    end_ns: Optional[int] = None   # window end of a single step, once known
-    timed_out: bool = False
-    next_check_ns: int = 0
-    reports: Optional[List[StepReport]] = None
-
-    def window_end(self, k: int) -> Optional[int]:
-        if self.dwell_ns is None:
-            return self.end_ns
-        if k + 1 < len(self.steps):
-            return self.steps[k + 1].time_ns
-        return self.steps[k].time_ns + self.dwell_ns
-
-    def describe(self) -> str:
-        if self.kind == 'run':
-            return f'plan {self.plan_id} (run, step {self.current + 1} of {len(self.steps)})'
-        return f'plan {self.plan_id} ({self.kind} of {format_length(self.steps[0].size_m, True)})'
 
 
 class StepSequencer:
@@ -142,7 +54,7 @@ class StepSequencer:
 
     def __init__(self, shared: SharedConfig, config: SequencerConfig) -> None:
         self.samples = SampleBuffer(shared.period_ns)
-        self._job: Optional[_Job] = None
+        self._job: Optional[Job] = None
         self._pending_config: Optional[Tuple[SharedConfig, SequencerConfig]] = None
         self.configure(shared, config)
         self.controller_mode = 'unknown'
@@ -170,10 +82,12 @@ class StepSequencer:
         self.samples.period_ns = period
         self.lead_ns = max(1, math.ceil(round(config.lead_s * NS_PER_S) / period)) * period
         self.min_lead_ns = max(period, self.lead_ns // 2)
-        smoothing = round(config.metrics.transient_smoothing_s / shared.dt_s)
-        self.close_after_ns = (smoothing // 2 + 1) * period
-        self.baseline_ns = round(config.metrics.baseline_s * NS_PER_S)
-        self.noise_std_m = shared.encoder.effective[0]
+        self.meter = StepMeter(self.samples, shared, config)
+
+    @property
+    def close_after_ns(self) -> int:
+        """Return how long after a window end its metrics are final [ns]."""
+        return self.meter.close_after_ns
 
     # -- state -----------------------------------------------------------------------------
     @property
@@ -306,8 +220,8 @@ class StepSequencer:
                 if k >= job.current:
                     end = job.window_end(k)
                     cut = end is None or end > now
-                    report = self._measure(job, k, now + self.period_ns if cut else end,
-                                           aborted=cut)
+                    report = self.meter.measure(job, k, now + self.period_ns if cut else end,
+                                                self.controller_mode, aborted=cut)
                     job.reports.append(report)
                     actions.append(report)
             elif step.time_ns - now >= self.min_lead_ns:
@@ -359,22 +273,20 @@ class StepSequencer:
         return start, self.samples.last_ns
 
     def _new_job(self, kind: str, start: float, steps: Sequence[Tuple[float, float, int]],
-                 dwell_ns: Optional[int]) -> _Job:
-        items = []
-        for k, (size, target, time_ns) in enumerate(steps):
-            items.append(_Step(self._next_step_id + k, k, size, target, time_ns))
-        job = _Job(self._next_plan_id, kind, start, items, dwell_ns, reports=[])
-        return job
+                 dwell_ns: Optional[int]) -> Job:
+        items = [JobStep(self._next_step_id + k, k, size, target, time_ns)
+                 for k, (size, target, time_ns) in enumerate(steps)]
+        return Job(self._next_plan_id, kind, start, items, dwell_ns)
 
     def _start_single(self, kind: str, start: float, size: float, target: float, now: int
                       ) -> Tuple[JobStarted, List[Action]]:
         job = self._new_job(kind, start, [(size, target, now + self.lead_ns)], None)
-        duration = (self.lead_ns + self._timeout_ns()) / NS_PER_S
+        duration = (self.lead_ns + self.meter.timeout_ns) / NS_PER_S
         message = (f'accepted: {kind} of {format_length(size, True)} to '
                    f'{format_length(target)}, plan {job.plan_id}')
         return self._started(job, duration, message)
 
-    def _started(self, job: _Job, duration: float, message: str
+    def _started(self, job: Job, duration: float, message: str
                  ) -> Tuple[JobStarted, List[Action]]:
         self._next_plan_id += 1
         self._next_step_id += len(job.steps)
@@ -385,118 +297,36 @@ class StepSequencer:
         return JobStarted(job.plan_id, job.kind, len(job.steps), job.steps[0].time_ns,
                           duration, message), actions
 
-    def _timeout_ns(self) -> int:
-        ticks = math.ceil(round(self.config.settle_timeout_s * NS_PER_S) / self.period_ns)
-        return ticks * self.period_ns
-
-    def _hand_out(self, job: _Job, now: int) -> List[Action]:
-        out: List[Action] = []
-        for k, step in enumerate(job.steps):
-            if step.published:
-                continue
-            if now < step.time_ns - self.lead_ns:
-                break
-            if step.time_ns - now < self.min_lead_ns:
-                shift = now + self.lead_ns - step.time_ns
-                for later in job.steps[k:]:
-                    later.time_ns += shift
-                self.retimed += 1
-            step.published = True
-            self._setpoint_m = step.target_m
-            out.append(SetpointCommand(step.time_ns, step.target_m, step.step_id))
+    def _hand_out(self, job: Job, now: int) -> List[Action]:
+        out, retimed = job.hand_out(now, self.lead_ns, self.min_lead_ns)
+        self.retimed += retimed
+        if out:
+            self._setpoint_m = out[-1].target_m
         return out
 
-    def _close_windows(self, job: _Job, now: int) -> List[Action]:
+    def _close_windows(self, job: Job, now: int) -> List[Action]:
         out: List[Action] = []
         if job.dwell_ns is None:
-            self._check_settled(job, now)
+            self.meter.check_settled(job, now)
         while job.current < len(job.steps):
             k = job.current
             end = job.window_end(k)
             if end is None or now < end + self.close_after_ns:
                 break
-            report = self._measure(job, k, end, timed_out=job.timed_out)
+            report = self.meter.measure(job, k, end, self.controller_mode,
+                                        timed_out=job.timed_out)
             job.reports.append(report)
             out.append(report)
             job.current += 1
         if job.current == len(job.steps):
-            out.append(self._finish(job, *self._verdict(job)))
+            out.append(self._finish(job, *job.verdict()))
         return out
 
-    def _check_settled(self, job: _Job, now: int) -> None:
-        step = job.steps[0]
-        if job.end_ns is not None or now < job.next_check_ns or now <= step.time_ns:
-            return
-        job.next_check_ns = now + round(SETTLE_CHECK_S * NS_PER_S)
-        timeout = step.time_ns + self._timeout_ns()
-        final = now - self.close_after_ns + self.period_ns  # last sample with final smoothing
-        if final > step.time_ns:
-            m = self._metrics(job, 0, final + 1)
-            f = self.config.metrics.steady_state_fraction
-            if math.isfinite(m.settling_time_s):
-                confirmed = m.settling_time_s + self.config.metrics.settle_dwell_s
-                length = max(confirmed / (1.0 - f) if f < 1.0 else confirmed,
-                             self.config.metrics.baseline_s / f)
-                ticks = math.ceil(round(length * NS_PER_S) / self.period_ns)
-                job.end_ns = min(step.time_ns + ticks * self.period_ns, timeout)
-                return
-        if now >= timeout:
-            job.end_ns = timeout
-            job.timed_out = True
+    def _schedule(self, job: Job) -> None:
+        self._next_action_ns = job.next_action_ns(self.lead_ns, self.close_after_ns,
+                                                  self.period_ns)
 
-    def _schedule(self, job: _Job) -> None:
-        """Set the stamp of the next sample that can change anything."""
-        times = [s.time_ns - self.lead_ns for s in job.steps if not s.published][:1]
-        if job.current < len(job.steps):
-            end = job.window_end(job.current)
-            if end is not None:
-                times.append(end + self.close_after_ns)
-            else:
-                times.append(max(job.next_check_ns, job.steps[0].time_ns + self.period_ns))
-        self._next_action_ns = min(times) if times else 0
-
-    def _windows(self, job: _Job, k: int, end_ns: int) -> List[StepWindow]:
-        out = []
-        if k > 0:
-            p = job.steps[k - 1]
-            out.append(StepWindow(ns_to_s(p.time_ns), p.size_m, p.target_m,
-                                  ns_to_s(job.steps[k].time_ns)))
-        s = job.steps[k]
-        out.append(StepWindow(ns_to_s(s.time_ns), s.size_m, s.target_m, ns_to_s(end_ns)))
-        return out
-
-    def _metrics(self, job: _Job, k: int, end_ns: int) -> StepMetrics:
-        first = job.steps[max(k - 1, 0)]
-        since = first.time_ns - self.baseline_ns - self.close_after_ns - self.period_ns
-        t_ns, y = self.samples.view(since)
-        metrics = analyse_steps(ns_to_s(t_ns), y, self._windows(job, k, end_ns),
-                                self.config.metrics, self.noise_std_m)[-1]
-        return replace(metrics, index=k)
-
-    def _measure(self, job: _Job, k: int, end_ns: int, timed_out: bool = False,
-                 aborted: bool = False) -> StepReport:
-        step = job.steps[k]
-        metrics = self._metrics(job, k, end_ns)
-        received = self.samples.count(step.time_ns, end_ns)
-        expected = -(-(end_ns - step.time_ns) // self.period_ns)
-        return StepReport(step.step_id, job.plan_id, job.kind, step.size_m, step.target_m,
-                          step.time_ns, end_ns, metrics, received, max(0, expected - received),
-                          timed_out, aborted, self.controller_mode)
-
-    def _verdict(self, job: _Job) -> Tuple[bool, str]:
-        reports = job.reports
-        if job.kind != 'run':
-            return reports[0].settled and not reports[0].timed_out, format_step_reply(
-                reports[0])
-        resolved = sum(r.metrics.resolved for r in reports)
-        settled = sum(r.settled for r in reports)
-        t90 = [r.metrics.t90_s for r in reports if math.isfinite(r.metrics.t90_s)]
-        median = format_ms(float(np.median(t90))) if t90 else 'n/a'
-        return resolved == len(reports), (
-            f'plan {job.plan_id} done: {len(reports)} steps, {resolved} resolved, '
-            f'{settled} settled, median t90 {median}')
-
-    def _finish(self, job: _Job, success: bool, message: str) -> JobFinished:
+    def _finish(self, job: Job, success: bool, message: str) -> JobFinished:
         self._job = None
         self._next_action_ns = 0
         if self._pending_config is not None:
@@ -512,5 +342,5 @@ class StepSequencer:
             keep = now - round(IDLE_KEEP_S * NS_PER_S)
         else:
             first = job.steps[max(job.current - 1, 0)]
-            keep = first.time_ns - 2 * self.baseline_ns - self.close_after_ns
+            keep = first.time_ns - 2 * self.meter.baseline_ns - self.close_after_ns
         self.samples.discard_before(keep)

@@ -12,25 +12,23 @@ Signals carry raw integers (``scaling=False``): the DBC's factor is not used. Co
 metres with the shared encoder resolution and forces become DAC codes with the one quantiser,
 :class:`~friction_drive_axis.core.actuator.ForceDac`, so the CAN path reproduces the simulated
 axis bit for bit. The same codec serves both ends (the backend and the simulated module).
+Loading the DBC and checking it against the parameters is
+:mod:`~friction_drive_axis.hardware.axis_io_dbc`; the checksum is
+:mod:`~friction_drive_axis.hardware.can_crc`.
 """
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Dict, Optional, Sequence, Tuple, Union
 
 import cantools
-from cantools.database.can import Database, Message, Signal
+from cantools.database.can import Database
 
 from friction_drive_axis.core.actuator import ForceDac
 from friction_drive_axis.core.can_config import CanConfig
 from friction_drive_axis.core.config import SharedConfig
 from friction_drive_axis.core.errors import BackendError, ConfigurationError
-from friction_drive_axis.share import config_path
-
-#: the DBC shipped in ``config/`` (used when ``can.dbc_file`` is empty)
-SHIPPED_DBC = 'axis_io.dbc'
-
-_STANDARD_ID_MAX = 0x7FF
+from friction_drive_axis.hardware.axis_io_dbc import check_fits, DbcFrame, load_database, \
+    raw_range
 
 
 class FrameError(BackendError):
@@ -67,93 +65,6 @@ class Sample:
     timestamp: Optional[int]         # raw wrapping device timestamp, None: no such signal
 
 
-def _crc8_table() -> Tuple[int, ...]:
-    table = []
-    for byte in range(256):
-        crc = byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-        table.append(crc)
-    return tuple(table)
-
-
-_CRC8 = _crc8_table()
-
-
-def crc8_sae_j1850(data: bytes) -> int:
-    """Return the CRC-8 SAE J1850 of ``data`` (poly 0x1D, init 0xFF, xor-out 0xFF)."""
-    crc = 0xFF
-    for byte in data:
-        crc = _CRC8[crc ^ byte]
-    return crc ^ 0xFF
-
-
-def raw_range(signal: Signal) -> Tuple[int, int]:
-    """Return the raw integer range a signal's bits can hold."""
-    if signal.is_signed:
-        return -(1 << (signal.length - 1)), (1 << (signal.length - 1)) - 1
-    return 0, (1 << signal.length) - 1
-
-
-def load_database(dbc_file: str = '') -> Database:
-    """
-    Load a DBC with cantools (strict: overlapping signals are an error).
-
-    :param dbc_file: path of the DBC; ``''`` = the shipped ``config/axis_io.dbc``.
-    :raises ConfigurationError: the file is missing or not a valid DBC.
-    """
-    try:
-        path = Path(dbc_file) if dbc_file else config_path(SHIPPED_DBC)
-        return cantools.database.load_file(str(path), database_format='dbc', strict=True)
-    except (OSError, cantools.database.Error, ValueError) as err:
-        raise ConfigurationError('can.dbc_file', dbc_file, f'a readable DBC file ({err})') from err
-
-
-class _Frame:
-    """One message of the database with the signals the codec uses."""
-
-    def __init__(self, db: Database, frame: str, frame_id: int, role: str) -> None:
-        try:
-            self.message: Message = db.get_message_by_name(frame)
-        except KeyError:
-            names = ', '.join(m.name for m in db.messages)
-            raise ConfigurationError(f'can.{role}.frame', frame,
-                                     f'a frame of the DBC ({names})') from None
-        self.role = role
-        self.frame_id = self.message.frame_id if frame_id < 0 else frame_id
-        self.is_extended = self.message.is_extended_frame or self.frame_id > _STANDARD_ID_MAX
-        self.dlc = self.message.length
-        self.template = {s.name: 0 for s in self.message.signals}
-        self.id_bytes = self.frame_id.to_bytes(4 if self.is_extended else 2, 'little')
-        self.checksum_byte: Optional[int] = None
-
-    def signal(self, parameter: str, name: str) -> Signal:
-        try:
-            return self.message.get_signal_by_name(name)
-        except KeyError:
-            names = ', '.join(s.name for s in self.message.signals)
-            raise ConfigurationError(f'can.{self.role}.{parameter}', name,
-                                     f'a signal of {self.message.name} ({names})') from None
-
-    def flag(self, parameter: str, name: str) -> str:
-        sig = self.signal(parameter, name)
-        if sig.length != 1:
-            raise ConfigurationError(f'can.{self.role}.{parameter}', name,
-                                     f'a 1-bit signal (it has {sig.length} bits)')
-        return name
-
-    def use_checksum(self, name: str) -> None:
-        sig = self.signal('checksum_signal', name)
-        if sig.length != 8 or sig.is_signed or sig.start % 8 or sig.byte_order != 'little_endian':
-            raise ConfigurationError(f'can.{self.role}.checksum_signal', name,
-                                     'an unsigned, byte-aligned 8-bit signal')
-        self.checksum_byte = sig.start // 8
-
-    def checksum(self, data: Union[bytes, bytearray]) -> int:
-        i = self.checksum_byte
-        return crc8_sae_j1850(self.id_bytes + bytes(data[:i]) + b'\x00' + bytes(data[i + 1:]))
-
-
 class AxisIoCodec:
     """
     Encode and decode the command and feedback frames; scale counts and forces.
@@ -175,19 +86,21 @@ class AxisIoCodec:
         self.counts_sign = fc.counts_sign
         self.checksum_enabled = can.checksum
 
-        cmd = self._cmd = _Frame(self.database, cc.frame, cc.frame_id, 'command')
+        #: the command frame: ``frame_id``, ``is_extended``, ``dlc`` on the wire
+        cmd = self.command = DbcFrame(self.database, cc.frame, cc.frame_id, 'command')
         self._dac_name = cc.dac_signal
         dac = cmd.signal('dac_signal', cc.dac_signal)
-        self._check_fits('command.dac_signal', dac,
-                         (self.dac_sign * self.dac.code_min, self.dac_sign * self.dac.code_max),
-                         f'the {shared.dac_bits}-bit DAC codes')
+        check_fits('command.dac_signal', dac,
+                   (self.dac_sign * self.dac.code_min, self.dac_sign * self.dac.code_max),
+                   f'the {shared.dac_bits}-bit DAC codes')
         self._enable_name = cmd.flag('enable_signal', cc.enable_signal)
         self._cmd_counter_name = cc.counter_signal
-        self.command_counter_modulus = self._counter_modulus(cmd, cc.counter_signal)
+        self.command_counter_modulus = cmd.counter_modulus(cc.counter_signal)
         if cc.checksum_signal:
             cmd.use_checksum(cc.checksum_signal)
 
-        fb = self._fb = _Frame(self.database, fc.frame, fc.frame_id, 'feedback')
+        #: the feedback frame, likewise
+        fb = self.feedback = DbcFrame(self.database, fc.frame, fc.frame_id, 'feedback')
         if fb.frame_id == cmd.frame_id:
             raise ConfigurationError('can.feedback.frame_id', fb.frame_id,
                                      f"an ID other than the command frame's ({cmd.frame_id})")
@@ -196,12 +109,12 @@ class AxisIoCodec:
         counts = fb.signal('counts_signal', fc.counts_signal)
         travel = tuple(self.counts_sign * round(p / self.resolution_m)
                        for p in (shared.position_min_m, shared.position_max_m))
-        self._check_fits('feedback.counts_signal', counts, travel,
-                         f'the travel [{shared.position_min_m!r}, {shared.position_max_m!r}] m '
-                         f'at {self.resolution_m!r} m per count')
+        check_fits('feedback.counts_signal', counts, travel,
+                   f'the travel [{shared.position_min_m!r}, {shared.position_max_m!r}] m '
+                   f'at {self.resolution_m!r} m per count')
         self._counts_range = raw_range(counts)
         self._fb_counter_name = fc.counter_signal
-        self.feedback_counter_modulus = self._counter_modulus(fb, fc.counter_signal)
+        self.feedback_counter_modulus = fb.counter_modulus(fc.counter_signal)
         self._enabled_name = fb.flag('enabled_signal', fc.enabled_signal) \
             if fc.enabled_signal else None
         self._fault_names = tuple(fb.flag('fault_signals', n) for n in fc.fault_signals)
@@ -217,37 +130,6 @@ class AxisIoCodec:
             self.timestamp_modulus = 1 << ts.length
         if fc.checksum_signal:
             fb.use_checksum(fc.checksum_signal)
-
-    # -- frame identities ----------------------------------------------------------------------
-    @property
-    def command_id(self) -> int:
-        """CAN ID of the command frame."""
-        return self._cmd.frame_id
-
-    @property
-    def feedback_id(self) -> int:
-        """CAN ID of the feedback frame."""
-        return self._fb.frame_id
-
-    @property
-    def command_extended(self) -> bool:
-        """Whether the command frame uses a 29-bit ID."""
-        return self._cmd.is_extended
-
-    @property
-    def feedback_extended(self) -> bool:
-        """Whether the feedback frame uses a 29-bit ID."""
-        return self._fb.is_extended
-
-    @property
-    def command_dlc(self) -> int:
-        """Payload length of the command frame [bytes]."""
-        return self._cmd.dlc
-
-    @property
-    def feedback_dlc(self) -> int:
-        """Payload length of the feedback frame [bytes]."""
-        return self._fb.dlc
 
     # -- scaling -------------------------------------------------------------------------------
     def code_from_force(self, force_n: float) -> int:
@@ -267,11 +149,11 @@ class AxisIoCodec:
         :param enable: output enable.
         :param counter: rolling counter (taken modulo the signal's range).
         """
-        values = dict(self._cmd.template)
+        values = dict(self.command.template)
         values[self._dac_name] = self.dac_sign * code
         values[self._enable_name] = 1 if enable else 0
         values[self._cmd_counter_name] = counter % self.command_counter_modulus
-        return self._encode(self._cmd, values)
+        return self._encode(self.command, values)
 
     def decode_command(self, data: Union[bytes, bytearray]) -> Command:
         """
@@ -280,7 +162,7 @@ class AxisIoCodec:
         :returns: the code in the plant's sense (``dac_sign`` undone), enable and counter.
         :raises FrameError: wrong length, checksum mismatch or an undecodable payload.
         """
-        values = self._decode(self._cmd, data)
+        values = self._decode(self.command, data)
         return Command(self.dac_sign * int(values[self._dac_name]),
                        bool(values[self._enable_name]), int(values[self._cmd_counter_name]))
 
@@ -299,18 +181,18 @@ class AxisIoCodec:
         :param timestamp: device timestamp in LSBs (taken modulo the signal's range).
         :raises FrameError: the counts do not fit the signal.
         """
-        values = dict(self._fb.template)
+        values = dict(self.feedback.template)
         values[self._counts_name] = self.counts_sign * counts
         values[self._fb_counter_name] = counter % self.feedback_counter_modulus
         if self._enabled_name:
             values[self._enabled_name] = 1 if enabled else 0
         for name in tuple(faults) + tuple(warnings):
             if name not in values:
-                raise ValueError(f'{name!r} is not a signal of {self._fb.message.name}')
+                raise ValueError(f'{name!r} is not a signal of {self.feedback.message.name}')
             values[name] = 1
         if self._timestamp_name:
             values[self._timestamp_name] = timestamp % self.timestamp_modulus
-        return self._encode(self._fb, values)
+        return self._encode(self.feedback, values)
 
     def saturate_counts(self, counts: int) -> int:
         """Clamp counts (position sense) to what the counts signal can carry."""
@@ -325,7 +207,7 @@ class AxisIoCodec:
 
         :raises FrameError: wrong length, checksum mismatch or an undecodable payload.
         """
-        values = self._decode(self._fb, data)
+        values = self._decode(self.feedback, data)
         get = values.get
         return Sample(
             self.counts_sign * int(values[self._counts_name]),
@@ -336,7 +218,7 @@ class AxisIoCodec:
             int(values[self._timestamp_name]) if self._timestamp_name else None)
 
     # -- helpers -------------------------------------------------------------------------------
-    def _encode(self, frame: _Frame, values: Dict[str, int]) -> bytes:
+    def _encode(self, frame: DbcFrame, values: Dict[str, int]) -> bytes:
         try:
             data = frame.message.encode(values, scaling=False, strict=False)
         except (OverflowError, ValueError, cantools.database.EncodeError) as err:
@@ -347,7 +229,7 @@ class AxisIoCodec:
             data = bytes(data)
         return data
 
-    def _decode(self, frame: _Frame, data: Union[bytes, bytearray]) -> Dict[str, int]:
+    def _decode(self, frame: DbcFrame, data: Union[bytes, bytearray]) -> Dict[str, int]:
         if len(data) != frame.dlc:
             raise FrameError('dlc', f'{frame.message.name} (0x{frame.frame_id:X}) with '
                              f'{len(data)} data bytes, expected {frame.dlc}')
@@ -360,60 +242,3 @@ class AxisIoCodec:
             return frame.message.decode_simple(bytes(data), decode_choices=False, scaling=False)
         except (ValueError, cantools.database.DecodeError) as err:
             raise FrameError('decode', f'cannot decode {frame.message.name}: {err}') from err
-
-    @staticmethod
-    def _counter_modulus(frame: _Frame, name: str) -> int:
-        sig = frame.signal('counter_signal', name)
-        if sig.is_signed or sig.length < 2:
-            raise ConfigurationError(f'can.{frame.role}.counter_signal', name,
-                                     'an unsigned counter of at least 2 bits')
-        return 1 << sig.length
-
-    @staticmethod
-    def _check_fits(parameter: str, signal: Signal, values: Tuple[int, int], what: str) -> None:
-        lo, hi = raw_range(signal)
-        if min(values) < lo or max(values) > hi:
-            raise ConfigurationError(f'can.{parameter}', signal.name,
-                                     f'a signal wide enough for {what}: raw '
-                                     f'{min(values)}..{max(values)} does not fit the '
-                                     f'{signal.length}-bit signal ({lo}..{hi})')
-
-
-# -- documentation: the frame layout table, generated from the DBC -------------------------------
-def frame_bits_worst_case(dlc: int, extended: bool = False) -> int:
-    """Return the worst-case length of a classic CAN data frame with bit stuffing [bit]."""
-    if extended:
-        return 8 * dlc + 67 + (54 + 8 * dlc - 1) // 4
-    return 8 * dlc + 47 + (34 + 8 * dlc - 1) // 4
-
-
-def frame_layout_markdown(database: Optional[Database] = None, rate_hz: float = 2000.0,
-                          bitrate: int = 1000000) -> str:
-    """
-    Return the frame layout of a DBC as a markdown table, plus the bus load at ``rate_hz``.
-
-    :param database: the cantools database (default: the shipped DBC).
-    :param rate_hz: one frame of each message per servo period.
-    :param bitrate: CAN bit rate for the bus-load line.
-    """
-    db = database if database is not None else load_database()
-    lines = ['| frame | ID | DLC | signal | bits | type | unit | meaning |',
-             '|---|---|---|---|---|---|---|---|']
-    bits = 0
-    for msg in db.messages:
-        bits += frame_bits_worst_case(msg.length, msg.is_extended_frame)
-        for i, sig in enumerate(sorted(msg.signals, key=lambda s: s.start)):
-            head = f'{msg.name} | 0x{msg.frame_id:03X} | {msg.length}' if i == 0 else ' | |'
-            kind = ('int' if sig.is_signed else 'uint') + str(sig.length)
-            if sig.byte_order != 'little_endian':
-                kind += ' (big endian)'
-            span = f'{sig.start}..{sig.start + sig.length - 1}' if sig.length > 1 \
-                else f'{sig.start}'
-            comment = (sig.comment or '').replace('|', '/')
-            lines.append(f'| {head} | {sig.name} | {span} | {kind} | {sig.unit or ""} '
-                         f'| {comment} |')
-    load = bits * rate_hz / bitrate
-    lines.append('')
-    lines.append(f'Worst-case bus load with one frame of each kind per period at {rate_hz:g} Hz '
-                 f'and {bitrate / 1e3:g} kbit/s: {bits} bit per period, {100.0 * load:.0f} %.')
-    return '\n'.join(lines)

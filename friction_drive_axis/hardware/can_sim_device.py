@@ -19,108 +19,20 @@ process). Behaviour, as a real module would implement it:
 Fault injection hooks for tests (thread-safe; they act on the next frames the module sends):
 :meth:`SimulatedCanDevice.send_wrong_dlc`, :meth:`~SimulatedCanDevice.send_unknown_id`,
 :meth:`~SimulatedCanDevice.jump_counter`, :meth:`~SimulatedCanDevice.silence`,
-:meth:`~SimulatedCanDevice.set_fault`; transport faults through :class:`FaultInjectingBus`.
+:meth:`~SimulatedCanDevice.set_fault`; transport faults through
+:class:`~friction_drive_axis.hardware.can_fault_bus.FaultInjectingBus`.
 """
 
 from collections import Counter
 import threading
 import time
-from typing import Callable, Optional, Tuple
+from typing import Optional, Tuple
 
 import can
 
 from friction_drive_axis.core.plant import FrictionDrivePlant
 from friction_drive_axis.hardware.axis_io_codec import AxisIoCodec, FrameError
-
-#: socketcan's error class for bus-off (CAN_ERR_BUSOFF, linux/can/error.h), in an error frame
-CAN_ERR_BUSOFF = 0x40
-
-BusWrapper = Callable[[can.BusABC], can.BusABC]
-
-
-class FaultInjectingBus(can.BusABC):
-    """
-    A python-can bus around another one that fails on request (transport faults for tests).
-
-    :param bus: the bus that carries the frames.
-    """
-
-    def __init__(self, bus: can.BusABC) -> None:
-        super().__init__(channel=bus.channel_info)
-        self.bus = bus
-        self.channel_info = f'fault-injecting {bus.channel_info}'
-        self._lock = threading.Lock()
-        self._send_failures = 0
-        self._recv_failures = 0
-        self._bus_off = False
-        self._error_frames = []
-        self._stall_s = 0.0
-
-    def fail_sends(self, count: int = 1) -> None:
-        """Make the next ``count`` sends raise ``can.CanOperationError``."""
-        with self._lock:
-            self._send_failures += count
-
-    def fail_receives(self, count: int = 1) -> None:
-        """Make the next ``count`` receives raise ``can.CanOperationError``."""
-        with self._lock:
-            self._recv_failures += count
-
-    def stall(self, seconds: float) -> None:
-        """Block the next receive for ``seconds`` first (a thread the scheduler starves)."""
-        with self._lock:
-            self._stall_s = seconds
-
-    def error_frame(self, error_class: int = 0x04) -> None:
-        """Deliver one error frame (default class: controller problems, CAN_ERR_CRTL)."""
-        with self._lock:
-            self._error_frames.append(can.Message(arbitration_id=error_class,
-                                                  is_error_frame=True, dlc=8))
-
-    def bus_off(self) -> None:
-        """Go bus-off: state ERROR, an error frame with CAN_ERR_BUSOFF, every send fails."""
-        with self._lock:
-            self._bus_off = True
-        self.error_frame(CAN_ERR_BUSOFF)
-
-    def recover(self) -> None:
-        """Leave bus-off and clear pending failures."""
-        with self._lock:
-            self._bus_off = False
-            self._send_failures = self._recv_failures = 0
-
-    @property
-    def state(self) -> can.BusState:
-        """ERROR while bus-off, else the wrapped bus's state."""
-        return can.BusState.ERROR if self._bus_off else self.bus.state
-
-    def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
-        """Send through the wrapped bus, or fail as injected."""
-        with self._lock:
-            if self._bus_off:
-                raise can.CanOperationError('bus-off: transmitter disabled')
-            if self._send_failures:
-                self._send_failures -= 1
-                raise can.CanOperationError('transmit failed (injected)')
-        self.bus.send(msg, timeout)
-
-    def _recv_internal(self, timeout: Optional[float]) -> Tuple[Optional[can.Message], bool]:
-        with self._lock:
-            stall, self._stall_s = self._stall_s, 0.0
-        if stall:
-            time.sleep(stall)
-        with self._lock:
-            if self._recv_failures:
-                self._recv_failures -= 1
-                raise can.CanOperationError('receive failed (injected)')
-            if self._error_frames:
-                return self._error_frames.pop(0), False
-        return self.bus.recv(timeout), False
-
-    def shutdown(self) -> None:
-        """Shut the wrapped bus down too."""
-        super().shutdown()
-        self.bus.shutdown()
+from friction_drive_axis.hardware.can_bus_link import BusWrapper
 
 
 class SimulatedCanDevice:
@@ -137,7 +49,8 @@ class SimulatedCanDevice:
     :param channel: python-can channel of the bus to answer on.
     :param interface: python-can interface (``virtual``).
     :param command_timeout_s: free-running: output to zero without a valid command this long.
-    :param wrap_bus: optional wrapper around the module's bus (e.g. :class:`FaultInjectingBus`).
+    :param wrap_bus: optional wrapper around the module's bus (e.g. a
+        :class:`~friction_drive_axis.hardware.can_fault_bus.FaultInjectingBus`).
     """
 
     def __init__(self, codec: AxisIoCodec, plant: FrictionDrivePlant, *, mode: str,
@@ -290,12 +203,12 @@ class SimulatedCanDevice:
             self._advance(code, enable)
 
     def _is_sample_request(self, msg: can.Message) -> bool:
-        return msg.is_remote_frame and msg.arbitration_id == self.codec.feedback_id
+        return msg.is_remote_frame and msg.arbitration_id == self.codec.feedback.frame_id
 
     def _take_command(self, msg: can.Message) -> bool:
         """Hold a received command; True when it starts a new period."""
-        if msg.arbitration_id != self.codec.command_id or msg.is_remote_frame \
-                or msg.is_error_frame or msg.is_extended_id != self.codec.command_extended:
+        if msg.arbitration_id != self.codec.command.frame_id or msg.is_remote_frame \
+                or msg.is_error_frame or msg.is_extended_id != self.codec.command.is_extended:
             self.counters['ignored_frames'] += 1
             return False
         try:
@@ -362,8 +275,8 @@ class SimulatedCanDevice:
             if unknown:
                 self.bus.send(can.Message(arbitration_id=self._unknown_id, data=bytes(8),
                                           is_extended_id=self._unknown_id > 0x7FF))
-            self.bus.send(can.Message(arbitration_id=codec.feedback_id, data=data,
-                                      is_extended_id=codec.feedback_extended))
+            self.bus.send(can.Message(arbitration_id=codec.feedback.frame_id, data=data,
+                                      is_extended_id=codec.feedback.is_extended))
             self.counters['samples_sent'] += 1
         except can.CanError:
             self.counters['bus_errors'] += 1

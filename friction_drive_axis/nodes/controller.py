@@ -17,23 +17,21 @@ and the core ``AxisController``:
 
 import sys
 import time
-from typing import List, Sequence
+from typing import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import joint_state_cdr as cdr
 from friction_drive_axis.core.config import check_controller, ControllerConfig, SharedConfig
 from friction_drive_axis.core.errors import AxisError
-from friction_drive_axis.core.params_file import SHARED_PARAMETER_NAMES
 from friction_drive_axis.interface import (CONTROLLER_NODE, CONTROLLER_STATE,
                                            CONTROLLER_STATE_FIELDS, DIAGNOSTICS, ENABLED,
                                            JOINT_COMMAND, JOINT_STATES, SETPOINT)
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.control_loop import ControlLoop
-from friction_drive_axis.nodes.parameters import NodeConfig
+from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS, RECORD_QOS,
                                            SETPOINT_QOS)
 from friction_drive_axis.nodes.spin import spin_node
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -54,7 +52,7 @@ class AxisControllerNode(Node):
         super().__init__(CONTROLLER_NODE, **kwargs)
         # parameters
         self.params = NodeConfig(self, ControllerConfig, check_controller)
-        self.add_on_set_parameters_callback(self._refuse_shared)
+        self.add_on_set_parameters_callback(refuse_shared_changes)
         self.params.on_change(self._on_config)
         shared: SharedConfig = self.params.shared
         config: ControllerConfig = self.params.section
@@ -150,14 +148,6 @@ class AxisControllerNode(Node):
         return response
 
     # -- parameters ----------------------------------------------------------------------------
-    def _refuse_shared(self, params: List[Parameter]) -> SetParametersResult:
-        fixed = [p.name for p in params if p.name in SHARED_PARAMETER_NAMES]
-        if fixed:
-            return SetParametersResult(
-                successful=False, reason=f'{", ".join(fixed)}: shared by every node, fixed at '
-                'start-up; change the parameters file and restart')
-        return SetParametersResult(successful=True)
-
     def _on_config(self, shared: SharedConfig, config: ControllerConfig) -> None:
         self.loop.reconfigure(config)
         period = config.stale_timeout_s / STALE_CHECKS

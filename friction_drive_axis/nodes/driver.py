@@ -34,13 +34,13 @@ from friction_drive_axis.hardware.backend import Feedback
 from friction_drive_axis.interface import (CLOCK, DIAGNOSTICS, DRIVER_NODE, ENABLED,
                                            JOINT_COMMAND, JOINT_STATES)
 from friction_drive_axis.nodes import messages
+from friction_drive_axis.nodes.closing import ClosingNode
 from friction_drive_axis.nodes.parameters import NodeConfig
 from friction_drive_axis.nodes.qos import CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS
 from friction_drive_axis.nodes.servo_loop import ServoLoop
 from friction_drive_axis.nodes.spin import spin_node
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -58,7 +58,7 @@ LOOP_COUNTERS = ('commands', 'late_commands', 'stale_commands', 'ignored_command
                  'bad_commands', 'republished', 'backend_errors')
 
 
-class AxisDriver(Node):
+class AxisDriver(ClosingNode):
     """The ``axis_driver`` node: one axis backend, ticked in lockstep or in real time."""
 
     def __init__(self, **kwargs) -> None:
@@ -314,12 +314,9 @@ class AxisDriver(Node):
             self._now_ns(), self.get_fully_qualified_name(), backend.name, level, message,
             self.diagnostic_values(now_s)))
 
-    def destroy_node(self) -> None:
-        """Zero the output and close the backend, then destroy the node."""
-        try:
-            self.backend.close()
-        finally:
-            super().destroy_node()
+    def close(self) -> None:
+        """Zero the output and close the backend (before the node is destroyed)."""
+        self.backend.close()
 
 
 def main(args=None) -> int:

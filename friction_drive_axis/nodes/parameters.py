@@ -17,6 +17,7 @@ from typing import Any, Callable, Dict, List, Optional, Tuple, Type
 
 from friction_drive_axis.core.config import SharedConfig
 from friction_drive_axis.core.errors import ConfigurationError
+from friction_drive_axis.core.params_file import SHARED_PARAMETER_NAMES
 from friction_drive_axis.core.schema import from_flat, LeafInfo, leaves, Section, StrTuple
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
@@ -127,3 +128,13 @@ class NodeConfig:
         """Return every owned parameter's current value (for records and diagnostics)."""
         return {leaf.name: self._current(leaf)
                 for leaf in self._shared_leaves + self._own_leaves}
+
+
+def refuse_shared_changes(params: List[Parameter]) -> SetParametersResult:
+    """Refuse a change of the shared section's parameters (an on-set parameters callback)."""
+    fixed = [p.name for p in params if p.name in SHARED_PARAMETER_NAMES]
+    if fixed:
+        return SetParametersResult(
+            successful=False, reason=f'{", ".join(fixed)}: shared by every node, fixed at '
+            'start-up; change the parameters file and restart')
+    return SetParametersResult(successful=True)

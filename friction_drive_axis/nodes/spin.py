@@ -1,12 +1,14 @@
 """
-Spinning a servo node on the EventsExecutor without its traps.
+Running a node: spinning it on the EventsExecutor without its traps, and cleaning up.
 
 ``rclpy.experimental.EventsExecutor`` costs ~5x less CPU per callback than the
 SingleThreadedExecutor and has far smaller timer maxima, which the 2 kHz loop needs. Its traps
 (see ros_on_this_machine.md): ``spin()`` without a timeout can busy-loop and ignore SIGTERM, and
 the process segfaults at exit with the SHM transport unless ``executor.shutdown()`` runs first.
-:func:`spin_node` avoids both: it spins in slices of at most ``slice_s`` from a loop that checks
-``rclpy.ok()``, and always shuts the executor down before the node is destroyed.
+:func:`spin_events` avoids both: it spins in slices of at most ``slice_s`` from a loop that
+checks ``rclpy.ok()``, and always shuts the executor down before :func:`run_node` destroys the
+node. :func:`refuse_shared_changes` is the on-set parameters callback of a node whose shared
+section is fixed at start-up.
 """
 
 import signal
@@ -57,6 +59,37 @@ def request_stop(*_args) -> None:
         _CURRENT[0].set_result(True)
 
 
+def spin_events(node: Node) -> None:
+    """Spin ``node`` with :func:`spin_executor` on a new executor; shut the executor down after."""
+    executor = make_executor()
+    try:
+        executor.add_node(node)
+        spin_executor(executor)
+    finally:
+        executor.shutdown()
+
+
+def run_node(factory: Callable[[], Node], spin: Callable[[Node], None]) -> None:
+    """
+    Build a node after ``rclpy.init``, spin it, and always destroy it and shut the context down.
+
+    A KeyboardInterrupt or an external shutdown ends the spinning quietly.
+
+    :param factory: builds the node.
+    :param spin: spins it until it should stop, shutting its executors down before it returns.
+    """
+    node = None
+    try:
+        node = factory()
+        spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def spin_node(factory: Callable[[], Node], args: Optional[list] = None) -> int:
     """
     Run one node the Jazzy way: init, build, spin, and always clean up.
@@ -71,21 +104,9 @@ def spin_node(factory: Callable[[], Node], args: Optional[list] = None) -> int:
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    executor = None
     try:
-        node = factory()
-        executor = make_executor()
-        executor.add_node(node)
-        spin_executor(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        run_node(factory, spin_events)
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return 0

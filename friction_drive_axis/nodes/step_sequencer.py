@@ -35,26 +35,26 @@ from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import joint_state_cdr as cdr
 from friction_drive_axis.core.config import SequencerConfig, SharedConfig
 from friction_drive_axis.core.errors import AxisError, CommandRejectedError
-from friction_drive_axis.core.params_file import SHARED_PARAMETER_NAMES
-from friction_drive_axis.core.sequencing import (Action, JobFinished, JobStarted,
-                                                 SetpointCommand, StepSequencer)
+from friction_drive_axis.core.sequencer_jobs import (Action, JobFinished, JobStarted,
+                                                     SetpointCommand)
+from friction_drive_axis.core.sequencing import StepSequencer
 from friction_drive_axis.core.step_report import (format_step_reply, step_event_values,
                                                   StepReport)
 from friction_drive_axis.interface import (CONTROLLER_NODE, DIAGNOSTICS, ENABLED,
                                            JOINT_STATES, SEQUENCER_NODE, SETPOINT, STEP_EVENTS)
 from friction_drive_axis.nodes import messages
-from friction_drive_axis.nodes.parameters import NodeConfig
+from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DEEP_READER_QOS, DIAGNOSTICS_QOS, ENABLED_QOS,
                                            SETPOINT_QOS, STEP_EVENTS_QOS)
-from friction_drive_axis.nodes.spin import make_executor, spin_executor
-from rcl_interfaces.msg import ParameterEvent, SetParametersResult
+from friction_drive_axis.nodes.spin import run_node, spin_events
+from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import qos_profile_parameter_events
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -89,7 +89,7 @@ class StepSequencerNode(Node):
         super().__init__(SEQUENCER_NODE, **kwargs)
         # parameters
         self.params = NodeConfig(self, SequencerConfig)
-        self.add_on_set_parameters_callback(self._refuse_shared)
+        self.add_on_set_parameters_callback(refuse_shared_changes)
         self.params.on_change(self._on_config)
         shared: SharedConfig = self.params.shared
         # core objects
@@ -263,14 +263,6 @@ class StepSequencerNode(Node):
                 self.core.controller_mode = 'pid+imc' if imc_enabled else 'pid'
 
     # -- parameters ------------------------------------------------------------------------
-    def _refuse_shared(self, params: List[Parameter]) -> SetParametersResult:
-        fixed = [p.name for p in params if p.name in SHARED_PARAMETER_NAMES]
-        if fixed:
-            return SetParametersResult(
-                successful=False, reason=f'{", ".join(fixed)}: shared by every node, fixed at '
-                'start-up; change the parameters file and restart')
-        return SetParametersResult(successful=True)
-
     def _on_config(self, shared: SharedConfig, config: SequencerConfig) -> None:
         with self._lock:
             self.core.configure(shared, config)
@@ -293,6 +285,11 @@ class StepSequencerNode(Node):
             self.get_clock().now().nanoseconds, self.get_fully_qualified_name(),
             'step_sequencer', level, message, sorted(status.items())))
 
+    def destroy_node(self) -> None:
+        """Destroy the companion node, then this one."""
+        self.feed.destroy_node()
+        super().destroy_node()
+
 
 def _spin_services(executor: MultiThreadedExecutor, node: Node, failed: List[bool]) -> None:
     """Spin the service executor; a callback that raises ends the process, loudly."""
@@ -307,37 +304,25 @@ def _spin_services(executor: MultiThreadedExecutor, node: Node, failed: List[boo
         raise
 
 
+def _spin(node: StepSequencerNode, failed: List[bool]) -> None:
+    """Spin the services in a second thread and the companion node here; stop both after."""
+    services = MultiThreadedExecutor(num_threads=SERVICE_THREADS)
+    services.add_node(node)
+    thread = threading.Thread(target=_spin_services, args=(services, node, failed),
+                              name='services', daemon=True)
+    thread.start()
+    try:
+        spin_events(node.feed)
+    finally:
+        services.shutdown(timeout_sec=2.0)
+        thread.join(timeout=2.0)
+
+
 def main(args=None) -> int:
     """Run the sequencer until SIGINT/SIGTERM; 1 when a callback failed."""
     rclpy.init(args=args)
-    node = None
-    services = None
-    feed = None
-    thread = None
     failed: List[bool] = []
-    try:
-        node = StepSequencerNode()
-        services = MultiThreadedExecutor(num_threads=SERVICE_THREADS)
-        services.add_node(node)
-        thread = threading.Thread(target=_spin_services, args=(services, node, failed),
-                                  name='services', daemon=True)
-        thread.start()
-        feed = make_executor()
-        feed.add_node(node.feed)
-        spin_executor(feed)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if feed is not None:
-            feed.shutdown()
-        if services is not None:
-            services.shutdown(timeout_sec=2.0)
-        if thread is not None:
-            thread.join(timeout=2.0)
-        if node is not None:
-            node.feed.destroy_node()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(StepSequencerNode, lambda node: _spin(node, failed))
     return 1 if failed else 0
 
 

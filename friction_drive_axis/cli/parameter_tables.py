@@ -1,0 +1,52 @@
+"""
+Print ``doc/parameters.md``: every node's parameters, generated from the schema.
+
+Usage: ``python -m friction_drive_axis.cli.parameter_tables > doc/parameters.md``; a test checks
+that the shipped file is current.
+"""
+
+import sys
+from typing import List, Optional
+
+from friction_drive_axis.core.can_config import CanConfig
+from friction_drive_axis.core.config import (ControllerConfig, DesignConfig, DriverConfig,
+                                             SequencerConfig, SharedConfig)
+from friction_drive_axis.core.recorder_config import RecorderConfig
+from friction_drive_axis.core.schema import markdown_table
+
+SECTIONS = (
+    ('Shared (`/**`: every node declares them; fixed at start-up)', SharedConfig, ()),
+    ('Driver (`/**/axis_driver`; live: watchdog_timeout_s, force_limit_n, '
+     'diagnostics_period_s)', DriverConfig, ('can.',)),
+    ('CAN backend (`can.*` of the driver; read-only)', CanConfig, ()),
+    ('Controller (`/**/axis_controller`; all live, applied at the next sample)',
+     ControllerConfig, ()),
+    ('Step sequencer (`/**/step_sequencer`; live, applied from the next job)',
+     SequencerConfig, ()),
+    ('MCAP recorder (`/**/mcap_recorder`)', RecorderConfig, ()),
+    ('Design report (`/**/design_report`; read by `design_report`, ignored by ROS)',
+     DesignConfig, ()),
+)
+
+
+def render() -> str:
+    """Return the whole Markdown document."""
+    parts = ['# Parameters', '',
+             'Generated from the schema in `friction_drive_axis/core/` by '
+             '`python -m friction_drive_axis.cli.parameter_tables`. SI units; the unit is in '
+             'every name. In a parameters file nested keys are written as YAML mappings '
+             '(`imc:` / `cutoff_hz:`), on the command line with dots (`imc.cutoff_hz`).', '']
+    for title, cls, skip in SECTIONS:
+        table = markdown_table(cls, skip, 'can.' if cls is CanConfig else '')
+        parts += [f'## {title}', '', table, '']
+    return '\n'.join(parts)
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Print the document; return 0."""
+    sys.stdout.write(render())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
