@@ -14,7 +14,7 @@ force) from the PID integrator to the IMC, disengaging hands the IMC's mean esti
 """
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Tuple
 
 from friction_drive_axis.core.actuator import ForceDac
 from friction_drive_axis.core.config import (check_controller, ControllerConfig, SharedConfig,
@@ -162,15 +162,18 @@ class AxisController:
         imc.record(applied)
         return out
 
-    def state(self) -> ControllerState:
-        """Return the internal signals of the last update."""
+    def state_values(self) -> Tuple[float, ...]:
+        """Return the internal signals of the last update, in :data:`STATE_FIELDS` order."""
         pid, imc = self.pid, self.imc
         y = pid.y_prev
-        return ControllerState(
-            self.target_m, self.profile.position_m if not self.profile.is_step
-            else self.target_m, y, self.target_m - y, pid.p_term, pid.i_term, pid.d_term,
-            self.feedforward_n, imc.a_pred, imc.a_meas, imc.error_filtered, imc.estimate_n,
-            imc.compensation_n, pid.output, self.applied_n)
+        return (self.target_m, self.profile.position_m if not self.profile.is_step
+                else self.target_m, y, self.target_m - y, pid.p_term, pid.i_term, pid.d_term,
+                self.feedforward_n, imc.a_pred, imc.a_meas, imc.error_filtered, imc.estimate_n,
+                imc.compensation_n, pid.output, self.applied_n)
+
+    def state(self) -> ControllerState:
+        """Return the internal signals of the last update, named."""
+        return ControllerState(*self.state_values())
 
     def __repr__(self) -> str:
         """Show the components."""

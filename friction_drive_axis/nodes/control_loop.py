@@ -32,7 +32,7 @@ from typing import Callable, Deque, Optional, Sequence, Tuple
 
 from friction_drive_axis.core.config import (ControllerConfig, SharedConfig,
                                              transport_delay_samples)
-from friction_drive_axis.core.servo import AxisController, STATE_FIELDS
+from friction_drive_axis.core.servo import AxisController
 from friction_drive_axis.core.setpoints import SetpointSchedule
 
 #: samples kept while waiting for the driver's enable state
@@ -48,7 +48,7 @@ class ControlLoop:
     :param shared: servo rate, clock mode, DAC.
     :param config: the controller section.
     :param answer: called with ``(stamp_ns, force_n, state_values)`` once per sample;
-        ``state_values`` follow ``STATE_FIELDS``.
+        ``state_values`` follow ``STATE_FIELDS`` (empty while :attr:`record_state` is False).
     """
 
     def __init__(self, shared: SharedConfig, config: ControllerConfig, answer: Answer) -> None:
@@ -69,6 +69,8 @@ class ControlLoop:
         self.last_late_ns: Optional[int] = None
         self._last_force = 0.0
         self._last_values: Tuple[float, ...] = ()
+        #: build the controller_state values (only when someone subscribes to them)
+        self.record_state = True
         self._acting = False  # the last computed sample was enabled
         self._deferred: Deque[Tuple[int, float, Optional[float]]] = deque()
         self._pending_config: Optional[ControllerConfig] = None
@@ -201,9 +203,8 @@ class ControlLoop:
         self._acting = enabled
         self.last_stamp_ns = stamp_ns
         self.counters['samples'] += 1
-        state = ctrl.state()
-        values = tuple(getattr(state, name) for name in STATE_FIELDS)
-        if not enabled:
+        values = ctrl.state_values() if self.record_state else ()
+        if values and not enabled:
             values = values[:-2] + (0.0, 0.0)  # output_n, applied_n: nothing commanded
         self._last_force, self._last_values = force, values
         self._answer(stamp_ns, force, values)

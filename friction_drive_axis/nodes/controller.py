@@ -67,7 +67,7 @@ class AxisControllerNode(Node):
         self._command_pub = self.create_publisher(JointState, JOINT_COMMAND, LOOP_QOS)
         self._record_pub = self.create_publisher(JointState, CONTROLLER_STATE, RECORD_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._recorded = False
+        self._recorded = self.loop.record_state = False
         # subscriptions (enabled first: the executor then takes it before a state sample)
         self.create_subscription(Bool, ENABLED, self._on_enabled, ENABLED_QOS)
         self.create_subscription(JointState, SETPOINT, self._on_setpoint, SETPOINT_QOS)
@@ -86,7 +86,7 @@ class AxisControllerNode(Node):
     def _publish_answer(self, stamp_ns: int, force_n: float, values: Sequence[float]) -> None:
         # serialised by the fast codec: rclpy's generic serialiser costs ~10x more per sample
         self._command_pub.publish(self._command_codec.encode(stamp_ns, (), (), (force_n,)))
-        if self._recorded:  # only when someone listens (checked every stale-timer period)
+        if self._recorded and values:  # someone listens (checked every stale-timer period)
             self._record_pub.publish(self._record_codec.encode(stamp_ns, values))
 
     def _on_state(self, data: bytes) -> None:
@@ -124,6 +124,7 @@ class AxisControllerNode(Node):
 
     def _on_stale_timer(self) -> None:
         self._recorded = self._record_pub.get_subscription_count() > 0
+        self.loop.record_state = self._recorded
         loop = self.loop
         was = loop.stale
         if loop.check_stale(time.monotonic()) and not was:
