@@ -36,8 +36,11 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     assert summary['pid']['median_delay_s'] >= 0.100
     assert summary['pid+imc']['resolved_fraction'] == 1.0
     assert [c['pattern'] for c in metrics['campaign']['cases']] == ['reverse']
-    assert metrics['live_comparison']['steps_matching'] == \
-        metrics['live_comparison']['steps_with_live_metrics'] == 4
+    # every step's live metrics (the sequencer) equal the ones recomputed from the bag
+    differing = [(st['plan_id'], st['step_id'], st['mismatches']) for st in metrics['steps']
+                 if not st['matches_live']]
+    assert metrics['live_comparison']['steps_with_live_metrics'] == 4
+    assert not differing, f'{differing}\n{text[-3000:]}'
     html = (run / 'report.html').read_text()
     assert html.count('data:image/png;base64,') >= len(FIGURES)
     assert 'IMC removes' in text and '[campaign] run 2/2: pid+imc' in text

@@ -46,6 +46,8 @@ CONTROLLERS = ('pid', 'pid+imc')
 WALL_PER_SIM_S = 6.0
 #: extra wall time allowed per run [s]
 RUN_MARGIN_S = 30.0
+#: wall time between the last step event and closing the bag [s]
+DRAIN_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -187,6 +189,9 @@ class CampaignJob:
                         done += 1
                         self.say(f'  {run.label} step {done}/{run.step_count}: '
                                  f'{events[seen - 1].status[0].message}')
+        # the last step's event comes right after its window: give the recorder time to write
+        # the samples still queued for it before the bag is closed
+        client.spin_until(lambda: False, DRAIN_S)
         reply = self._check(client.call_service(Trigger, self._name(RECORDER_NODE, 'stop'),
                                                 Trigger.Request()), 'close the bag')
         self.say(f'recorder: {reply.message}')

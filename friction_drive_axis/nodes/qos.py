@@ -4,19 +4,21 @@ The QoS profiles of the axis topics: one place, so publishers and subscribers al
 Why these choices (2 kHz servo loop, Fast DDS):
 
 * ``joint_states`` / ``joint_command`` (:data:`LOOP_QOS`): reliable, volatile, keep-last
-  :data:`LOOP_DEPTH` = 1000 samples (0.5 s at 2 kHz). A reliable keep-last-10 queue loses samples
-  when a reader stalls for more than 5 ms (the writer's history overwrites what the reader has
-  not acknowledged); 1000 samples ride out any stall shorter than the driver's watchdog and the
-  controller's stale timeout, beyond which the loop is faulted anyway. Keep-all is not used on
-  the writer side: a reliable keep-all writer *blocks* when a reader stops acknowledging, which
-  would stall the driver's servo cycle on a dead subscriber. In lockstep only one sample is in
-  flight per tick, so the depth costs nothing there.
+  :data:`LOOP_DEPTH` = 10000 samples (5 s at 2 kHz). A reliable keep-last writer overwrites what
+  a reader has not acknowledged once its history is full, so the depth is how long a reader may
+  stall without losing samples: a keep-last-10 queue loses them after 5 ms; the loop partner is
+  covered by the watchdog and the stale timeout anyway, but the sequencer and a recorder must
+  see every sample of a step window on a loaded host (seen: 0.3-0.8 s stalls on this 2-core VM).
+  Keep-all is not used on the writer side: a reliable keep-all writer *blocks* when a reader
+  stops acknowledging, which would stall the driver's servo cycle on a dead subscriber. In
+  lockstep only one sample is in flight per tick for the loop partner, so the depth costs
+  nothing there (publishing costs the same at depth 10, 1000 or 10000).
 * ``setpoint`` (:data:`SETPOINT_QOS`): reliable, keep-all, transient-local. Set-points are few,
   published ahead of their effective time, and none may be lost; a controller started (or
   restarted) after the sequencer still receives the plan.
 * ``enabled`` (:data:`ENABLED_QOS`): reliable, transient-local, depth 1: a latched state, so a
   late joiner learns whether the output is enabled at once.
-* ``controller_state`` (:data:`RECORD_QOS`): reliable keep-last 1000, like the loop topics, so a
+* ``controller_state`` (:data:`RECORD_QOS`): reliable keep-last 10000, like the loop topics, so a
   recorder with a deep queue gets every sample.
 * ``/clock`` (:data:`CLOCK_QOS`): reliable keep-last 100 on the writer; it matches both the
   best-effort depth-1 readers of rclpy's and rclcpp's ``use_sim_time`` and a reliable recorder.
@@ -27,8 +29,8 @@ Why these choices (2 kHz servo loop, Fast DDS):
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: history depth of the per-tick topics: 0.5 s at 2 kHz
-LOOP_DEPTH = 1000
+#: history depth of the per-tick topics: 5 s at 2 kHz
+LOOP_DEPTH = 10000
 
 #: joint_states and joint_command (see the module docstring)
 LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_DEPTH,
