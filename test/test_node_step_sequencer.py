@@ -54,6 +54,14 @@ class Axis:
         for service in ('run', 'step_forward', 'abort'):
             client.wait_for_service(Trigger, f'{SEQ}/{service}', timeout_s=30.0)
         client.wait_for_publishers(f'{NS}/joint_states', timeout_s=30.0)
+        # the loop partners found each other: the sequencer's set-points reach the controller
+        # and the samples reach the sequencer (discovery takes seconds on a loaded host)
+        client.wait_for_subscribers(f'{NS}/setpoint', 2, timeout_s=30.0)  # controller, test
+        for _ in range(30):  # /diagnostics at 1 Hz
+            if int(self.latest_status(SEQ).get('samples_received', 0)) > 0:
+                break
+        else:
+            raise AssertionError('the step sequencer receives no joint_states')
 
     def call(self, service: str, timeout_s: float = 30.0) -> Trigger.Response:
         return self.client.call_service(Trigger, f'{SEQ}/{service}', Trigger.Request(),

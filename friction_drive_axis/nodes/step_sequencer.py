@@ -68,8 +68,9 @@ STALL_TIMEOUT_S = 1.0
 DIAGNOSTICS_PERIOD_S = 1.0
 #: longest wait for the controller's imc.enabled parameter at a job start [s]
 MODE_QUERY_TIMEOUT_S = 0.5
-#: a request that arrives before the first joint_states sample waits this long for it [s]
-FIRST_SAMPLE_WAIT_S = 3.0
+#: a request right after start-up waits this long for the first joint_states sample and for a
+#: controller subscribed to setpoint (discovery takes up to a few seconds here) [s]
+FIRST_SAMPLE_WAIT_S = 10.0
 #: threads of the service executor (a waiting step reply holds one)
 SERVICE_THREADS = 4
 
@@ -183,7 +184,11 @@ class StepSequencerNode(Node):
     # -- services --------------------------------------------------------------------------
     def _start(self, start: Callable[[], Tuple[JobStarted, List[Action]]], wait: bool
                ) -> Tuple[Optional[JobStarted], Optional[_Waiter], str]:
-        self._first_sample.wait(FIRST_SAMPLE_WAIT_S)  # just started: discovery may lag
+        if not self._wait_ready(FIRST_SAMPLE_WAIT_S):  # just started: discovery may lag
+            message = ('rejected: no controller subscribes to setpoint yet: is the controller '
+                       'running?')
+            self.get_logger().warning(message)
+            return None, None, message
         self._refresh_controller_mode()
         with self._lock:
             try:
@@ -197,6 +202,23 @@ class StepSequencerNode(Node):
             self._dispatch(actions)
         self.get_logger().info(started.message)
         return started, waiter, started.message
+
+    def _wait_ready(self, timeout_s: float) -> bool:
+        """
+        Wait until a sample arrived and a controller listens to ``setpoint``.
+
+        Discovery between processes takes up to a few seconds here: a set-point published
+        before the controller matched would reach it late (transient-local history), after its
+        effective time. False when no controller subscribed within ``timeout_s``; a missing
+        sample is left to the core, which rejects with its own reason.
+        """
+        deadline = time.monotonic() + timeout_s
+        self._first_sample.wait(timeout_s)
+        while self._setpoint_pub.get_subscription_count() < 1:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.02)
+        return True
 
     def _reply_when_done(self, start: Callable[[], Tuple[JobStarted, List[Action]]],
                          response: Trigger.Response) -> Trigger.Response:
