@@ -20,7 +20,7 @@ import sysconfig
 import time
 from typing import Optional, Union
 
-from friction_drive_axis.share import loopback_profile_path
+from friction_drive_axis.share import executables_dir, loopback_profile_path
 
 PathLike = Union[str, os.PathLike]
 
@@ -66,16 +66,23 @@ def ros_env(domain_id: int, log_dir: PathLike, base: Optional[Mapping[str, str]]
 
 def find_executable(name: str) -> str:
     """
-    Return the path of an executable: this Python's scripts directory first, then ``PATH``.
+    Return the path of an executable of this package, or of any other program.
 
-    :raises FileNotFoundError: when it is in neither.
+    Looked up, in order: ``<prefix>/lib/friction_drive_axis`` from the ament index (where
+    colcon installs the executables, as ``ros2 run`` finds them), this Python's scripts
+    directory (a venv's ``bin/``), then ``PATH``.
+
+    :raises FileNotFoundError: when it is in none of them.
     """
-    candidate = Path(sysconfig.get_path('scripts')) / name
-    if candidate.is_file() and os.access(candidate, os.X_OK):
-        return str(candidate)
+    dirs = [d for d in (executables_dir(), Path(sysconfig.get_path('scripts'))) if d]
+    for directory in dirs:
+        candidate = directory / name
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return str(candidate)
     found = shutil.which(name)
     if found is None:
-        raise FileNotFoundError(f'No executable {name!r} in {candidate.parent} or on PATH.')
+        raise FileNotFoundError(f'No executable {name!r} in '
+                                f'{", ".join(str(d) for d in dirs)} or on PATH.')
     return found
 
 

@@ -6,8 +6,10 @@ found through the ament index; a source checkout falls back to its own ``config/
 """
 
 from pathlib import Path
+from typing import Optional
 
-from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+from ament_index_python.packages import (get_package_prefix, get_package_share_directory,
+                                         PackageNotFoundError)
 
 PACKAGE_NAME = 'friction_drive_axis'
 LOOPBACK_PROFILE = 'fastdds_loopback.xml'
@@ -51,3 +53,17 @@ def config_path(name: str) -> Path:
 def loopback_profile_path() -> Path:
     """Return the shipped Fast DDS profile that keeps DDS on 127.0.0.1."""
     return config_path(LOOPBACK_PROFILE)
+
+
+def executables_dir() -> Optional[Path]:
+    """
+    Return where an ament install keeps the package's executables, ``<prefix>/lib/<package>``.
+
+    That is where ``ros2 run`` looks (colcon's ``install/``); None when the package is not in
+    the ament index or has no such directory (a venv keeps its scripts in ``bin/``).
+    """
+    try:
+        path = Path(get_package_prefix(PACKAGE_NAME)) / 'lib' / PACKAGE_NAME
+    except (PackageNotFoundError, OSError, ValueError):
+        return None
+    return path if path.is_dir() else None

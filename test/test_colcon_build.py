@@ -86,6 +86,8 @@ def test_installed_package_finds_its_share_through_ament_index(colcon_install):
         print(friction_drive_axis.__file__)
         print(share.share_dir())
         print(share.loopback_profile_path())
+        from friction_drive_axis.processes import find_executable
+        print(find_executable('driver'))  # what bringup starts: the installed sibling
     """)
     env = dict(os.environ, PYTHONPATH=str(site_packages), AMENT_PREFIX_PATH=str(colcon_install))
     # cwd: python -c puts the working directory first on sys.path.
@@ -93,7 +95,8 @@ def test_installed_package_finds_its_share_through_ament_index(colcon_install):
                             stdin=subprocess.DEVNULL,
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
-    module_file, share_dir, profile = map(Path, result.stdout.split())
+    module_file, share_dir, profile, driver = map(Path, result.stdout.split())
     assert module_file.is_relative_to(site_packages)  # the installed copy, not the source tree
     assert share_dir == colcon_install / 'share' / PACKAGE
     assert profile == share_dir / 'config' / 'fastdds_loopback.xml'
+    assert driver == colcon_install / 'lib' / PACKAGE / 'driver'
