@@ -30,7 +30,7 @@ unexport ROS_LOCALHOST_ONLY ROS_AUTOMATIC_DISCOVERY_RANGE ROS_STATIC_PEERS ROS_D
 
 LINT_PATHS := friction_drive_axis test setup.py $(wildcard bench)
 
-.PHONY: venv test demo lint bench clean
+.PHONY: venv test demo lint bench compiled clean
 
 venv: $(PKG_STAMP)
 
@@ -58,9 +58,19 @@ lint: venv
 	$(BIN)/ament_flake8 $(LINT_PATHS)
 	$(BIN)/ament_pep257 $(LINT_PATHS)
 
-bench: venv
+bench: venv compiled
 	@set -e; for script in $(wildcard bench/*.py); do \
 		echo "== $$script"; $(BIN)/python $$script; done
+	@echo "== bench/bench_core.py, mypyc-compiled core ($(COMPILED))"
+	@PYTHONPATH=$(CURDIR)/$(COMPILED) $(BIN)/python bench/bench_core.py
+
+# The optional mypyc build of the core (setup.py: COMPILED_MODULES), as a package tree that
+# PYTHONPATH puts in front of the editable install; it is rebuilt from the sources every time.
+COMPILED := build/compiled
+compiled: venv
+	rm -rf $(COMPILED) build/mypyc
+	FRICTION_DRIVE_AXIS_MYPYC=1 $(BIN)/python setup.py --quiet build --build-base build/mypyc \
+		--build-lib $(COMPILED)
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache friction_drive_axis.egg-info

@@ -22,6 +22,25 @@ CONSOLE_SCRIPTS = [
     'analyze_bag = friction_drive_axis.cli.analyze_bag:main',
 ]
 
+# ---------------------------------------------------------------------------------------------
+# Optional compiled core. With FRICTION_DRIVE_AXIS_MYPYC=1 (and mypy, a C compiler and the
+# Python headers at hand) these ROS-free modules of the servo tick are also compiled with mypyc;
+# the .py files stay the one implementation, the compiled build gives the same results bit for
+# bit (test/test_core_compiled.py). `make compiled` builds it into build/compiled for the bench.
+# ---------------------------------------------------------------------------------------------
+COMPILED_MODULES = ['actuator', 'encoder', 'filters', 'friction', 'imc', 'pid', 'plant',
+                    'profiles', 'servo', 'setpoints', 'simulation', 'timebase']
+
+
+def compiled_extensions():
+    """Return the mypyc extensions when FRICTION_DRIVE_AXIS_MYPYC=1, else none."""
+    if os.environ.get('FRICTION_DRIVE_AXIS_MYPYC') != '1':
+        return []
+    from mypyc.build import mypycify
+    return mypycify([f'{PACKAGE_NAME}/core/{name}.py' for name in COMPILED_MODULES],
+                    opt_level='3')
+
+
 setup(
     name=PACKAGE_NAME,
     version='0.1.0',
@@ -34,6 +53,7 @@ setup(
     ],
     install_requires=['setuptools'],
     extras_require={'test': ['pytest']},
+    ext_modules=compiled_extensions(),
     zip_safe=True,
     maintainer='friction_drive_axis maintainers',
     maintainer_email='friction-drive-axis@example.com',

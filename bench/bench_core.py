@@ -2,13 +2,16 @@
 Core speed: controller update, plant period, offline closed loop (prints figures).
 
 Usage: ``python bench/bench_core.py [--repeat 5]``. Each figure is the median over repeats.
-Goals (issue 3): controller update <= 5 us; offline >= 20x real time at 10 kHz.
+Goals (issue 3): controller update <= 5 us; offline >= 20x real time at 10 kHz. ``make bench``
+runs it twice: on the .py sources, and with ``PYTHONPATH=build/compiled`` on the optional
+mypyc build of the same modules (``make compiled``).
 """
 
 import argparse
 import statistics
 import time
 
+from friction_drive_axis.core import plant as plant_module
 from friction_drive_axis.core.config import AxisConfig
 from friction_drive_axis.core.params_file import with_overrides
 from friction_drive_axis.core.plans import make_plan, step_sizes
@@ -67,6 +70,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--repeat', type=int, default=5)
     args = parser.parse_args()
+
+    compiled = plant_module.__file__.endswith('.so')
+    print('core: ' + ('mypyc-compiled' if compiled else 'interpreted (.py)'))
 
     def med(fn, *a):
         return statistics.median(fn(*a) for _ in range(args.repeat))

@@ -5,7 +5,7 @@ The plant, the controller's internal model (the IMC needs the force that was *ap
 CAN codec all quantise with this class, so the three agree to the bit.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -24,6 +24,12 @@ class ForceDac:
     bits: int
     current_max_a: float
     force_constant_n_per_a: float
+    # derived in __post_init__ (declared, so a compiled build knows them)
+    lsb_a: float = field(init=False, repr=False, compare=False)
+    lsb_n: float = field(init=False, repr=False, compare=False)
+    _inv_lsb_n: float = field(init=False, repr=False, compare=False)
+    code_min: int = field(init=False, repr=False, compare=False)
+    code_max: int = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         """Precompute the step sizes and the code range."""
@@ -41,9 +47,9 @@ class ForceDac:
 
     def code(self, force_n: float) -> int:
         """Return the DAC code for a force command (saturated, rounded half away from zero)."""
-        c = force_n * self._inv_lsb_n
+        scaled = force_n * self._inv_lsb_n
         try:
-            c = int(c + 0.5) if c >= 0.0 else -int(0.5 - c)
+            c = int(scaled + 0.5) if scaled >= 0.0 else -int(0.5 - scaled)
         except (ValueError, OverflowError):
             raise ValueError(f'force command must be finite, got {force_n!r}') from None
         return self.code_min if c < self.code_min else self.code_max if c > self.code_max else c

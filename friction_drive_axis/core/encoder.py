@@ -6,6 +6,8 @@ draw per tick from one generator that is never reseeded; draws are taken from th
 blocks, which yields exactly the same sequence as drawing one at a time.
 """
 
+from typing import Iterator, Optional
+
 import numpy as np
 
 _BLOCK = 4096
@@ -26,7 +28,7 @@ class Encoder:
         self.noise_std_m = noise_std_m
         self.resolution_m = resolution_m
         self._rng = np.random.default_rng(seed)
-        self._draws = iter(())
+        self._draws: Iterator[float] = iter(())
 
     def _refill(self) -> float:
         block = (self._rng.standard_normal(_BLOCK) * self.noise_std_m).tolist()
@@ -35,7 +37,7 @@ class Encoder:
 
     def counts(self, position_m: float) -> int:
         """Sample the encoder once (consumes one noise draw) and return integer counts."""
-        n = next(self._draws, None)
+        n: Optional[float] = next(self._draws, None)
         if n is None:
             n = self._refill()
         v = (position_m + n) / self.resolution_m

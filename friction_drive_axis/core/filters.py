@@ -6,7 +6,7 @@ per-sample recursion is plain Python over the second-order sections (transposed 
 because calling ``scipy.signal.sosfilt`` per sample costs ~30 us.
 """
 
-from scipy.signal import butter
+from scipy.signal import butter  # type: ignore[import-untyped]
 
 
 class SosFilter:

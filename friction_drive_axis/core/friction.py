@@ -1,10 +1,11 @@
 """
 Pre-rolling friction models behind one small interface.
 
-The plant holds the friction force constant over a sub-step and then advances the model by the
-carriage displacement of that sub-step. A model is a function of the displacement path only (no
-time), which is what rolling-contact pre-rolling is; LuGre or Maxwell-slip models fit the same
-interface.
+The plant takes the friction force over a sub-step as the mean of its start value and the value
+after the predicted displacement (:meth:`FrictionModel.force_after`, trapezoidal coupling), then
+advances the model by the sub-step's displacement (:meth:`FrictionModel.advance`). A model is a
+function of the displacement path only (no time), which is what rolling-contact pre-rolling is;
+LuGre or Maxwell-slip models fit the same interface.
 """
 
 from abc import ABC, abstractmethod

@@ -83,11 +83,11 @@ class ImcCompensator:
         history = list(self._u)
         self.delay_samples = delay_samples
         self._u = deque(maxlen=delay_samples + 2)
-        self._u.extend([history[0]] * max(0, self._u.maxlen - len(history)) + history)
+        self._u.extend([history[0]] * max(0, delay_samples + 2 - len(history)) + history)
 
     def reset(self, y: float) -> None:
         """Forget the history at a (still) measured position ``y`` and start a warm-up."""
-        self._u.extend([0.0] * self._u.maxlen)
+        self._u.extend([0.0] * (self.delay_samples + 2))
         self._acted_prev = 0.0
         self._y1 = self._y2 = y
         self._filter.reset(0.0)

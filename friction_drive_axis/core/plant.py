@@ -26,7 +26,7 @@ from friction_drive_axis.core.config import PlantConfig, SharedConfig
 from friction_drive_axis.core.encoder import Encoder
 from friction_drive_axis.core.friction import make_friction
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm  # type: ignore[import-untyped]
 
 
 def plant_matrices(plant: PlantConfig) -> Tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,7 @@ import dataclasses
 from dataclasses import dataclass
 import math
 import typing
-from typing import Any, Iterator, Mapping, Optional, Tuple, Type, TypeVar
+from typing import Any, Dict, Iterator, Mapping, Optional, Tuple, Type, TypeVar
 
 from friction_drive_axis.core.errors import ConfigurationError
 
@@ -166,7 +166,7 @@ def leaves(cls: Type[Section], prefix: str = '') -> Iterator[LeafInfo]:
     for f, tp in _fields(cls):
         name = prefix + f.name
         if f.metadata.get(_SECTION):
-            yield from leaves(f.default_factory, name + '.')  # type: ignore[misc]
+            yield from leaves(f.default_factory, name + '.')  # type: ignore[arg-type]
         else:
             yield LeafInfo(name, tp, f.default, f.metadata[_SPEC])
 
@@ -216,7 +216,7 @@ def from_flat(cls: Type[S], values: Mapping[str, Any], prefix: str = '',
 
 def _build(cls: Type[S], local: Mapping[str, Any], path: str, prefix: str,
            base: Optional[Section]) -> S:
-    kwargs = {}
+    kwargs: Dict[str, Any] = {}
     for f, tp in _fields(cls):
         name = path + f.name
         current = getattr(base, f.name) if base is not None else None

@@ -38,9 +38,8 @@ class SimulationResult:
 
     def __getattr__(self, name: str) -> np.ndarray:
         """Give the signals as attributes: ``result.y_m``."""
-        signals = self.__dict__.get('signals', {})
-        if name in signals:
-            return signals[name]
+        if name != 'signals' and not name.startswith('__') and name in self.signals:
+            return self.signals[name]
         raise AttributeError(name)
 
     @property
@@ -52,7 +51,7 @@ class SimulationResult:
         """Write every signal to ``.npz`` (compressed arrays) or ``.csv`` (one column each)."""
         path = Path(path)
         if path.suffix == '.npz':
-            np.savez_compressed(path, **self.signals)
+            np.savez_compressed(path, **self.signals)  # type: ignore[arg-type]
         elif path.suffix == '.csv':
             data = np.column_stack([self.signals[s] for s in SIGNALS])
             np.savetxt(path, data, delimiter=',', header=','.join(SIGNALS), comments='',
@@ -77,7 +76,7 @@ def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
     delayed = shared.clock_mode == 'realtime'
     cols = {name: [0.0] * ticks for name in SIGNALS}
     (t_s, y_m, target_m, reference_m, command_n, applied_n, x_true_m, a_pred, a_meas, e_f,
-     est, comp, fric) = (cols[name] for name in SIGNALS)
+     est, comp, fric) = [cols[name] for name in SIGNALS]
     schedule = SetpointSchedule()
     for step in plan.steps:
         schedule.push(step.time_ns, step.target_m)
