@@ -130,3 +130,41 @@ def test_folder_with_unlisted_and_missing_files(tmp_path):
     with pytest.warns(BagWarning, match='missing'):
         reader, stamps = read_all(tmp_path / 'bag')
     assert len(stamps) == 5
+
+
+def corrupt_first_chunk(path, out):
+    """Copy the bag with the zstd frame header of its first chunk destroyed; return that chunk."""
+    with open(path, 'rb') as stream:
+        first = make_reader(stream).get_summary().chunk_indexes[0]
+    data = bytearray(path.read_bytes())
+    # chunk record: opcode, length, start, end, uncompressed size, crc, 'zstd', records length
+    start = first.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + (4 + 4) + 8
+    data[start:start + 8] = b'\xff' * 8
+    out.write_bytes(bytes(data))
+    return first
+
+
+def test_a_corrupt_chunk_is_skipped_and_the_summary_recovers_the_channels(tmp_path):
+    path, chunks = chunked_bag(tmp_path / 'bag')
+    bad = tmp_path / 'bad.mcap'
+    first = corrupt_first_chunk(path, bad)
+    with pytest.warns(BagWarning, match=r'chunk at byte \d+ is corrupt \(zstd'):
+        reader, stamps = read_all(bad)
+    lost = first.message_end_time // 500_000 + 1
+    # the channel record was in the lost chunk: the summary section supplies it
+    assert stamps == [k * 500_000 for k in range(lost, 4000)]
+    assert reader.topics['/axis/joint_states'].count == 4000 - lost
+
+
+def test_a_corrupt_first_chunk_of_an_unclosed_file_drops_its_orphans_with_a_warning(tmp_path):
+    path, chunks = chunked_bag(tmp_path / 'bag')
+    bad = tmp_path / 'bad.mcap'
+    corrupt_first_chunk(path, bad)
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(bad.read_bytes()[:chunks[3][0]])  # no summary: a killed recorder
+    with pytest.warns(BagWarning) as record:
+        reader, stamps = read_all(cut)
+    texts = ' '.join(str(w.message) for w in record)
+    assert 'is corrupt' in texts and 'truncated' in texts
+    assert 'messages on channels whose records were in a skipped chunk' in texts
+    assert stamps == [] and reader.topics == {}

@@ -186,10 +186,18 @@ def test_stamp_check_counts_gaps_backwards_and_jitter():
     for t in (0, 1, 2, 5, 5, 4, 6):
         check.add(t * PERIOD)
     check.add(6 * PERIOD + 1000)
-    # 0-1-2 regular, 2->5 two missing, 5->5 and 5->4 backwards, 4->6 one missing, then jitter
-    assert (check.regular, check.gaps, check.missing, check.backwards, check.irregular) == \
-        (2, 2, 3, 2, 1)
+    # 0-1-2 regular, 2->5 two missing, 5->5 a duplicate, 5->4 backwards, 4->6 one missing,
+    # then jitter
+    assert (check.regular, check.gaps, check.missing, check.duplicates, check.backwards,
+            check.irregular) == (2, 2, 3, 1, 1, 1)
     assert not check.ok and StampCheck(PERIOD).ok
+
+
+def test_a_republished_state_is_a_duplicate_not_a_stamp_error():
+    check = StampCheck(PERIOD)
+    for t in (0, 1, 1, 2):  # the lockstep driver published tick 1 again (unanswered)
+        check.add(t * PERIOD)
+    assert (check.duplicates, check.backwards, check.gaps) == (1, 0, 0) and check.ok
 
 
 def test_names_and_stamps():

@@ -108,6 +108,17 @@ def test_usage_errors_start_nothing(tmp_path, capsys):
     assert bringup.main(['--params', str(tmp_path / 'missing.yaml')]) == EXIT_USAGE
     assert bringup.main(['--namespace', 'axis']) == EXIT_USAGE
     assert 'must be absolute' in capsys.readouterr().err
+    assert bringup.main(['--domain-id', '102']) == EXIT_USAGE
+    assert '--domain-id must be in 0..101' in capsys.readouterr().err
+
+
+def test_a_domain_id_from_the_environment_is_checked_before_anything_starts(
+        tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '171')
+    monkeypatch.setenv('TMPDIR', str(tmp_path))  # nothing may be created there either
+    assert bringup.main(['--localhost']) == EXIT_USAGE
+    assert 'ROS_DOMAIN_ID must be in 0..101, got 171' in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
 
 
 def test_environment_keeps_or_replaces_discovery(tmp_path):

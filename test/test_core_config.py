@@ -4,7 +4,8 @@ from pathlib import Path
 
 from friction_drive_axis.core.config import (AxisConfig, check_controller, check_driver,
                                              ControllerConfig, DriverConfig, EncoderConfig,
-                                             ImcConfig, PlantConfig, SharedConfig)
+                                             ImcConfig, LoadConfig, MetricsConfig, PidConfig,
+                                             PlantConfig, SequencerConfig, SharedConfig)
 from friction_drive_axis.core.errors import ConfigurationError
 from friction_drive_axis.core.params_file import (dump_params_file, load_params_file,
                                                   node_parameters, parse_params, with_overrides)
@@ -71,6 +72,36 @@ def test_imc_cutoff_below_a_quarter_of_the_rate():
     check_controller(SharedConfig(), ControllerConfig(imc=ImcConfig(cutoff_hz=499.9)))
     with pytest.raises(ConfigurationError, match='imc.cutoff_hz'):
         check_controller(SharedConfig(), ControllerConfig(imc=ImcConfig(cutoff_hz=500.0)))
+
+
+def test_tracking_time_not_below_the_servo_period_with_back_calculation():
+    # the integrator's tracking pole 1 - dt/Tt oscillates for Tt < dt and diverges below dt/2
+    check_controller(SharedConfig(), ControllerConfig(pid=PidConfig(tracking_time_s=5e-4)))
+    with pytest.raises(ConfigurationError, match='pid.tracking_time_s'):
+        check_controller(SharedConfig(), ControllerConfig(pid=PidConfig(tracking_time_s=2e-4)))
+    check_controller(SharedConfig(), ControllerConfig(
+        pid=PidConfig(tracking_time_s=2e-4, anti_windup='clamping')))
+
+
+def test_periodic_load_must_be_resolved_by_the_sub_step():
+    # 250 us sub-steps sample the load; at 4 kHz it would alias to nothing
+    PlantConfig(load=LoadConfig(amplitude_n=1.0, frequency_hz=400.0))
+    with pytest.raises(ConfigurationError, match='load.frequency_hz'):
+        PlantConfig(load=LoadConfig(amplitude_n=1.0, frequency_hz=4000.0))
+    PlantConfig(load=LoadConfig(amplitude_n=1.0, frequency_hz=4000.0), substep_max_s=2e-5)
+    PlantConfig(load=LoadConfig(amplitude_n=0.0, frequency_hz=4000.0))  # off: not checked
+
+
+def test_start_inside_the_travel_limits():
+    with pytest.raises(ConfigurationError, match='plant.initial_position_m'):
+        check_driver(SharedConfig(), DriverConfig(plant=PlantConfig(initial_position_m=5.0)))
+    check_driver(SharedConfig(), DriverConfig(plant=PlantConfig(initial_position_m=0.05)))
+
+
+def test_metrics_baseline_inside_the_dwell():
+    with pytest.raises(ConfigurationError, match='metrics.baseline_s'):
+        SequencerConfig(dwell_s=0.5, metrics=MetricsConfig(baseline_s=0.5))
+    SequencerConfig(dwell_s=0.5, metrics=MetricsConfig(baseline_s=0.1))
 
 
 def test_unknown_node_and_bad_sections():

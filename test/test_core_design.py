@@ -63,3 +63,16 @@ def test_report_uses_the_configured_axis():
     assert by_name['peak Hertz pressure'].note == 'OK'
     assert {r.equation for r in rows} >= {str(k) for k in range(1, 10)}
     assert all(np.isfinite(r.value) for r in rows)
+
+
+def test_dac_increment_row_is_one_code_of_the_bipolar_dac():
+    from friction_drive_axis.core.actuator import ForceDac
+    config = AxisConfig()
+    shared = config.shared
+    rows = {r.name: r for r in design.design_report(config)}
+    dac = ForceDac(shared.dac_bits, shared.current_max_a, shared.force_constant_n_per_a)
+    increment = rows['DAC force increment'].value
+    assert increment * config.design.servo_factor == pytest.approx(dac.lsb_n, rel=1e-12)
+    # eq. (9) through eq. (1): that increment on K_min deflects by the error budget
+    assert increment / rows['minimum stiffness'].value == pytest.approx(
+        config.design.error_budget_m, rel=1e-12)

@@ -391,3 +391,22 @@ def test_disabled_output_refuses_requests_and_ends_a_job():
     actions = axis.seq.set_output_enabled(False)
     assert isinstance(actions[-1], JobFinished) and not axis.seq.busy
     assert 'the driver disabled its output' in actions[-1].message
+
+
+def test_after_an_enable_change_the_next_job_starts_from_the_measured_position():
+    axis = Axis(config())
+    axis.run(0.05)
+    axis.start('start_move', 5e-6)
+    axis.until_finished()
+    assert axis.seq.current_setpoint_m() == 5e-6  # the last target handed out
+    # the output goes off and on; meanwhile the encoder was zeroed (the carriage reads ~0)
+    axis.seq.set_output_enabled(True)
+    axis.seq.set_output_enabled(False)
+    for k in range(100):
+        axis.seq.on_sample(axis.k * PERIOD_NS, 1e-9 * (k % 3))
+        axis.k += 1
+    axis.seq.set_output_enabled(True)
+    assert abs(axis.seq.current_setpoint_m()) < 3e-9  # not 5 um: no micrometre jump
+    started, actions = axis.seq.start_step(+1)
+    targets = [a.target_m for a in actions if isinstance(a, SetpointCommand)]
+    assert targets and abs(targets[0] - 25e-9) < 3e-9

@@ -60,9 +60,21 @@ def test_disengaging_the_imc_is_bumpless():
     assert np.max(np.abs(np.array(loop.x[2000:]) - 200e-9)) < 2.0e-9
 
 
-@pytest.mark.parametrize('imc', [False, True])
-def test_reset_with_the_held_force_is_bumpless(imc):
-    loop = Loop(imc=imc)
+def test_engaging_is_bumpless_when_the_held_force_exceeds_the_imc_clamp():
+    loop = Loop(imc=False, **{'controller.imc.limit_n': 0.05})
+    loop.run(4000, 100e-9)
+    held = loop.ctrl.pid.integral
+    assert held > 0.1  # above the clamp: the IMC can take over only 0.05 N of it
+    loop.ctrl.set_imc(True)
+    loop.run(400, 100e-9)
+    assert force_jump(loop, 4000) < 0.005 * held
+    assert loop.ctrl.pid.integral == pytest.approx(held - 0.05, abs=0.02 * held)
+    assert np.max(np.abs(np.array(loop.x[4000:]) - 100e-9)) < 2e-9
+
+
+@pytest.mark.parametrize('imc, warmup_s', [(False, 0.05), (True, 0.05), (True, 0.0)])
+def test_reset_with_the_held_force_is_bumpless(imc, warmup_s):
+    loop = Loop(imc=imc, **{'controller.imc.warmup_s': warmup_s})
     loop.run(4000, 100e-9)
     y = loop.plant.output()
     loop.ctrl.reset(y, loop.ctrl.held_force_n())

@@ -130,6 +130,34 @@ def test_leaving_the_travel_limits_trips_a_fault():
     assert h.states[-1][1].position_m > 1e-6 and h.loop.timer_needed
 
 
+def test_travel_limits_stay_in_machine_coordinates_after_set_zero():
+    # zeroed at 0.9 um: the limit at +1 um (machine) is 0.1 um away, not 1 um
+    h = Harness(**{'shared.position_max_m': 1e-6, 'driver.plant.initial_position_m': 0.9e-6})
+    h.loop.start(0.0, enable=False)
+    h.loop.set_zero()
+    h.loop.enable(0.0)
+    k = 0
+    while h.backend.enabled and k < 2000:  # push toward +x with 1 N
+        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k)
+        k += 1
+    assert h.backend.fault.startswith('travel limit')
+    assert 0.1e-6 < h.states[-1][1].position_m < 0.3e-6  # the reading, relative to the zero
+
+
+def test_enabling_outside_the_travel_limits_is_refused_and_nothing_waits():
+    h = Harness(**{'shared.position_max_m': 1e-6, 'driver.plant.initial_position_m': 0.9e-6})
+    h.loop.start(0.0, enable=True)
+    k = 0
+    while h.backend.enabled and k < 2000:  # push past the limit: it trips
+        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k)
+        k += 1
+    assert h.states[-1][1].position_m > 1e-6  # still outside
+    h.backend.reset_fault()
+    with pytest.raises(BackendStateError, match='tripped on enabling: travel limit'):
+        h.loop.enable(0.5)
+    assert not h.loop.enabled and not h.loop.waiting and h.enabled[-1] is False
+
+
 class FlakyBackend(SimBackend):
     """A sim backend whose reads or writes fail on demand, as a CAN bus can."""
 

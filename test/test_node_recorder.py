@@ -109,6 +109,9 @@ def test_services_start_stop_split(ros_graph, tmp_path):
     stopped = call('stop')
     assert not stopped.success and stopped.message == 'not recording'
     assert not call('split').success
+    # the shared section is fixed at start-up, as on every node (its stamp check uses rate_hz)
+    refused = client.set_parameters(RECORDER, {'rate_hz': 5000.0})[0]
+    assert not refused.successful and 'fixed at start-up' in refused.reason
     started = call('start')
     assert started.success and 'recording to' in started.message
     assert not call('start').success  # already recording

@@ -98,11 +98,14 @@ def _decompress(chunk: Chunk) -> bytes:
         return chunk.data
     if chunk.compression == 'zstd':
         import zstandard
-        return zstandard.ZstdDecompressor().decompress(chunk.data,
-                                                       max_output_size=chunk.uncompressed_size)
+        try:
+            return zstandard.ZstdDecompressor().decompress(
+                chunk.data, max_output_size=chunk.uncompressed_size)
+        except zstandard.ZstdError as err:  # a plain Exception: a corrupt chunk, not a bug
+            raise ValueError(f'zstd: {err}') from None
     if chunk.compression == 'lz4':
         import lz4.frame
-        return lz4.frame.decompress(chunk.data)
+        return lz4.frame.decompress(chunk.data)  # raises RuntimeError on corrupt data
     raise BagError(f'chunk compression {chunk.compression!r} is not supported.')
 
 
@@ -131,6 +134,7 @@ class McapFile:
         self.truncated_at: Optional[int] = None
         self.complete = False
         self.messages = 0
+        self.skipped_chunks = 0
         self.notes: List[str] = []
 
     def _read_header(self) -> Header:
@@ -194,6 +198,9 @@ class McapFile:
                         raise
                     self.notes.append(f'{self.path}: chunk at byte {pos} is corrupt ({err}); '
                                       'skipped')
+                    if not self.skipped_chunks:
+                        self._summary_records()  # the schemas/channels it may have held
+                    self.skipped_chunks += 1
                 else:
                     yield from self._chunk_messages(data)
                 if progress is not None:
@@ -209,6 +216,22 @@ class McapFile:
             else:
                 stream.seek(length, io.SEEK_CUR)
             pos += 9 + length
+
+    def _summary_records(self) -> None:
+        """Take the schemas and channels from the summary section, when the file has one."""
+        from mcap.exceptions import McapError
+        from mcap.reader import SeekingReader
+        try:
+            with open(self.path, 'rb') as fh:
+                summary = SeekingReader(fh).get_summary()
+        except (McapError, ValueError, OSError, struct.error):
+            summary = None
+        if summary is None:
+            return
+        for schema in summary.schemas.values():
+            self.schemas.setdefault(schema.id, schema)
+        for channel in summary.channels.values():
+            self.channels.setdefault(channel.id, channel)
 
     def _meta_record(self, op: int, body: bytes) -> None:
         reader = ReadDataStream(io.BytesIO(body))
@@ -340,9 +363,13 @@ class BagReader:
         offset = 0
         for f in self.files:
             cache: Dict[int, Tuple[TopicInfo, bool]] = {}
+            orphans = 0
             for cid, log, pub, data in f.records(progress, offset, total):
                 entry = cache.get(cid)
                 if entry is None:
+                    if f.skipped_chunks and cid not in f.channels:
+                        orphans += 1  # its channel record was in a skipped chunk
+                        continue
                     topic = self._topic(f, cid)
                     entry = cache[cid] = (topic, wanted is None or topic.name in wanted)
                 entry[0].count += 1
@@ -351,6 +378,9 @@ class BagReader:
             self.metadata.extend(f.metadata)
             for note in f.notes:
                 self._warn(note)
+            if orphans:
+                self._warn(f'{f.path}: {orphans} messages on channels whose records were in a '
+                           'skipped chunk (and the file has no summary): dropped')
             if f.truncated_at is not None:
                 self._warn(f'{f.path} is truncated at byte {f.truncated_at} of {f.size} (the '
                            'recording was not closed): read up to its last complete chunk')

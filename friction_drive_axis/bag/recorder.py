@@ -232,6 +232,7 @@ class BagRecorder:
                 values += [(f'missing {topic.name}', str(c.missing)),
                            (f'gaps {topic.name}', str(c.gaps)),
                            (f'backwards {topic.name}', str(c.backwards)),
+                           (f'duplicates {topic.name}', str(c.duplicates)),
                            (f'irregular {topic.name}', str(c.irregular))]
         return values
 

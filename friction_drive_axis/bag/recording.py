@@ -75,7 +75,9 @@ class StampCheck:
     Checks that a per-tick topic's stamps advance by exactly one period.
 
     A step of n periods is a gap of n - 1 missing samples; a step that is not a whole number of
-    periods is irregular (jitter on a realtime clock); a step <= 0 goes backwards.
+    periods is irregular (jitter on a realtime clock); a step of 0 is a duplicate (the lockstep
+    driver publishes an unanswered state again, with its stamp; harmless, the analysis keeps
+    one); a step < 0 goes backwards.
     """
 
     period_ns: int
@@ -84,6 +86,7 @@ class StampCheck:
     gaps: int = 0
     missing: int = 0
     irregular: int = 0
+    duplicates: int = 0
     backwards: int = 0
 
     def add(self, stamp_ns: int) -> None:
@@ -94,7 +97,9 @@ class StampCheck:
         delta = stamp_ns - last
         if delta == self.period_ns:
             self.regular += 1
-        elif delta <= 0:
+        elif delta == 0:
+            self.duplicates += 1
+        elif delta < 0:
             self.backwards += 1
         else:
             n = round(delta / self.period_ns)

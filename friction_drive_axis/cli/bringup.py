@@ -234,8 +234,16 @@ def bring_up(args: argparse.Namespace, job: Optional[Job] = None,
     if not args.namespace.startswith('/'):
         return fail(PROG, f'--namespace must be absolute (start with "/"), got '
                     f'{args.namespace!r}')
-    if args.domain_id is not None and not 0 <= args.domain_id <= 101:
-        return fail(PROG, f'--domain-id must be in 0..101, got {args.domain_id}')
+    domain_id = args.domain_id
+    if domain_id is None:
+        try:
+            domain_id = int(os.environ.get('ROS_DOMAIN_ID') or 0)
+        except ValueError:
+            return fail(PROG, f'ROS_DOMAIN_ID must be an integer, got '
+                        f'{os.environ["ROS_DOMAIN_ID"]!r}')
+    if not 0 <= domain_id <= 101:
+        source = '--domain-id' if args.domain_id is not None else 'ROS_DOMAIN_ID'
+        return fail(PROG, f'{source} must be in 0..101, got {domain_id}')
     nodes = node_list(args)
     for _, executable in nodes:
         try:
@@ -245,7 +253,7 @@ def bring_up(args: argparse.Namespace, job: Optional[Job] = None,
     temporary = args.log_dir is None
     log_dir = Path(tempfile.mkdtemp(prefix='bringup-') if temporary else args.log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
-    env = make_env(args.localhost, args.domain_id, log_dir)
+    env = make_env(args.localhost, domain_id, log_dir)
 
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())

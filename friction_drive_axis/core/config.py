@@ -149,6 +149,14 @@ class PlantConfig(Section):
     friction: FrictionConfig = section(FrictionConfig)
     load: LoadConfig = section(LoadConfig)
 
+    def check(self) -> None:
+        """Require a periodic load slow enough for the sub-step that samples it."""
+        f_max = 0.1 / self.substep_max_s
+        if self.load.amplitude_n > 0.0 and self.load.frequency_hz > f_max:
+            raise ConfigurationError('load.frequency_hz', self.load.frequency_hz,
+                                     f'<= 0.1 / substep_max_s = {f_max:g} Hz (the load is '
+                                     'sampled once per sub-step; shorten substep_max_s)')
+
     @property
     def rotor_mass_kg(self) -> float:
         """Return the rotor inertia referred to the roller surface, m1 = J / r^2."""
@@ -292,12 +300,17 @@ class SequencerConfig(Section):
     metrics: MetricsConfig = section(MetricsConfig)
 
     def check(self) -> None:
-        """Require steps for a custom plan, each non-zero."""
+        """Require steps for a custom plan, each non-zero, and a baseline inside the dwell."""
         if self.pattern == 'custom' and not self.custom_steps_m:
             raise ConfigurationError('custom_steps_m', self.custom_steps_m,
                                      'at least one step with pattern "custom"')
         if any(s == 0.0 for s in self.custom_steps_m):
             raise ConfigurationError('custom_steps_m', self.custom_steps_m, 'non-zero steps')
+        if self.metrics.baseline_s >= self.dwell_s:
+            # the step origin is the mean of the last baseline_s before the step: it must lie
+            # inside the previous dwell, or it averages over the previous step's transient
+            raise ConfigurationError('metrics.baseline_s', self.metrics.baseline_s,
+                                     f'< dwell_s = {self.dwell_s!r} s')
 
 
 @dataclass(frozen=True)
@@ -337,7 +350,8 @@ def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
     Cross-check the driver against the shared section.
 
     :raises ConfigurationError: servo period not shorter than tau_sys (paper eq. 7), a force
-        limit above what the DAC can command, or CAN settings that do not fit the clock mode.
+        limit above what the DAC can command, a start outside the travel limits, or CAN
+        settings that do not fit the clock mode.
     """
     tau = driver.plant.tau_sys_s
     if shared.dt_s >= tau:
@@ -348,6 +362,11 @@ def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
         raise ConfigurationError('force_limit_n', driver.force_limit_n,
                                  f'<= force_constant_n_per_a * current_max_a = '
                                  f'{shared.force_max_n!r} N')
+    x0 = driver.plant.initial_position_m
+    if not shared.position_min_m <= x0 <= shared.position_max_m:
+        raise ConfigurationError('plant.initial_position_m', x0,
+                                 f'[position_min_m, position_max_m] = [{shared.position_min_m!r}, '
+                                 f'{shared.position_max_m!r}] m')
     if driver.backend == 'can':
         check_can(shared.clock_mode, driver.can)
 
@@ -356,11 +375,17 @@ def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None
     """
     Cross-check the controller against the shared section.
 
-    :raises ConfigurationError: an IMC cut-off at or above a quarter of the servo rate.
+    :raises ConfigurationError: an IMC cut-off at or above a quarter of the servo rate, or a
+        back-calculation tracking time shorter than the servo period.
     """
     if controller.imc.cutoff_hz >= shared.rate_hz / 4.0:
         raise ConfigurationError('imc.cutoff_hz', controller.imc.cutoff_hz,
                                  f'< rate_hz / 4 = {shared.rate_hz / 4.0!r} Hz')
+    pid = controller.pid
+    if pid.anti_windup == 'back_calculation' and pid.tracking_time_s < shared.dt_s:
+        # the integrator's tracking pole is 1 - dt / Tt: oscillating below dt, unstable < dt/2
+        raise ConfigurationError('pid.tracking_time_s', pid.tracking_time_s,
+                                 f'>= the servo period {shared.dt_s!r} s with back_calculation')
 
 
 def transport_delay_samples(shared: SharedConfig, imc: ImcConfig) -> int:

@@ -154,7 +154,11 @@ def design_report(config: AxisConfig) -> List[DesignRow]:
     step_rad = 2.0 * math.pi / 2 ** d.rotary_encoder_bits
     tau = tau_sys_s(plant.carriage_mass_kg, plant.contact_stiffness_n_per_m)
     lead = travel_per_revolution_m(plant.roller_radius_m, d.twist_angle_deg)
-    k_min = minimum_stiffness_n_per_m(f_max, shared.dac_bits, d.error_budget_m, d.servo_factor)
+    # eqs. (8)/(9) divide the DAC's force range by 2^N; this DAC is bipolar (+-F_max), so its
+    # range is 2 F_max and Delta_F (f = 1) is exactly one code of ForceDac
+    f_range = 2.0 * f_max
+    k_min = minimum_stiffness_n_per_m(f_range, shared.dac_bits, d.error_budget_m,
+                                      d.servo_factor)
     return [
         DesignRow('1', 'disturbance error F_delta / K_T',
                   disturbance_error_m(d.disturbance_force_n, plant.contact_stiffness_n_per_m),
@@ -186,8 +190,8 @@ def design_report(config: AxisConfig) -> List[DesignRow]:
         DesignRow('7', 'servo period', shared.dt_s, 's',
                   f'tau_sys / T_servo = {tau / shared.dt_s:.2f} (must be > 1)'),
         DesignRow('8', 'DAC force increment', dac_force_increment_n(
-            f_max, shared.dac_bits, d.servo_factor), 'N', f'N = {shared.dac_bits} bit, '
-            f'f = {d.servo_factor:g}'),
+            f_range, shared.dac_bits, d.servo_factor), 'N', f'N = {shared.dac_bits} bit over '
+            f'+-{f_max:g} N, f = {d.servo_factor:g}'),
         DesignRow('9', 'minimum stiffness', k_min, 'N/m',
                   f'delta_k = {d.error_budget_m:g} m; configured K_T '
                   f'{"meets" if plant.contact_stiffness_n_per_m > k_min else "FAILS"} it'),

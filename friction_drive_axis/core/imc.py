@@ -85,15 +85,24 @@ class ImcCompensator:
         self._u = deque(maxlen=delay_samples + 2)
         self._u.extend([history[0]] * max(0, delay_samples + 2 - len(history)) + history)
 
-    def reset(self, y: float) -> None:
-        """Forget the history at a (still) measured position ``y`` and start a warm-up."""
-        self._u.extend([0.0] * (self.delay_samples + 2))
-        self._acted_prev = 0.0
+    def reset(self, y: float, hold_n: float = 0.0) -> None:
+        """
+        Forget the history at a (still) measured position ``y`` and start a warm-up.
+
+        :param hold_n: the force the axis holds at rest (0 at start-up). The history and the
+            filter start in the steady state of holding it, where the model's acceleration
+            ``hold_n / M_eq`` is all modelling error, so the estimate starts at ``hold_n``
+            and engaging (after the warm-up, or at once without one) is bumpless.
+        """
+        self._u.extend([hold_n] * (self.delay_samples + 2))
+        self._acted_prev = hold_n
         self._y1 = self._y2 = y
-        self._filter.reset(0.0)
+        self._filter.reset(hold_n / self.mass_eq_kg)
         self._warmup_left = self._warmup_samples
         self.a_pred = self.a_meas = self.error_filtered = 0.0
-        self.estimate_n = self.estimate_mean_n = self.compensation_n = 0.0
+        lim = self.config.limit_n
+        self.estimate_n = self.estimate_mean_n = lim if hold_n > lim else max(hold_n, -lim)
+        self.compensation_n = 0.0
         self.engaged = False
 
     @property

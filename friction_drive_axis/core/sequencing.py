@@ -189,11 +189,19 @@ class StepSequencer:
         return self._start_single('move', start, size, float(target_m), now)
 
     def set_output_enabled(self, enabled: bool) -> List[Action]:
-        """Take the driver's output state; a job running when it goes off is aborted."""
+        """
+        Take the driver's output state; a job running when it goes off is aborted.
+
+        On every change the controller restarts from the measured position (the carriage may
+        have moved while the output was off, or the encoder was zeroed), so the next job starts
+        from the measured position too, not from the last target handed out.
+        """
+        changed = enabled != self.output_enabled
         self.output_enabled = enabled
-        if not enabled and self._job is not None:
-            return self.abort('the driver disabled its output')
-        return []
+        actions = self.abort('the driver disabled its output') if not enabled else []
+        if changed:
+            self._setpoint_m = None
+        return actions
 
     def abort(self, reason: str = 'aborted by request') -> List[Action]:
         """

@@ -90,7 +90,7 @@ class AxisController:
         self.target_m = y
         self.profile.reset(y)
         self.pid.reset(y, hold_n)
-        self.imc.reset(y)
+        self.imc.reset(y, hold_n)
         self._engaged = False
         self.feedforward_n = 0.0
         self.applied_n = self.applied_mean_n = hold_n
@@ -153,7 +153,11 @@ class AxisController:
             # hand-over between integrator and IMC, with slow means (the instantaneous values
             # carry encoder noise): at rest the IMC estimate equals the applied force, so on
             # engaging the integrator gives that up; on disengaging it takes the IMC's mean
-            self.pid.absorb(-self.applied_mean_n if engaged else imc.estimate_mean_n)
+            # (what the IMC takes over is at most its clamp)
+            lim = imc.config.limit_n
+            held = self.applied_mean_n
+            self.pid.absorb(-(lim if held > lim else max(held, -lim)) if engaged
+                            else imc.estimate_mean_n)
             self._engaged = engaged
         self.feedforward_n = ff
         out = self.pid.update(r, y, self.dt_s, ff, comp)

@@ -38,7 +38,7 @@ from friction_drive_axis.core.recorder_config import RecorderConfig
 from friction_drive_axis.interface import DIAGNOSTICS, RECORDER_NODE
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
-from friction_drive_axis.nodes.parameters import NodeConfig
+from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import DIAGNOSTICS_QOS
 from friction_drive_axis.nodes.spin import spin_node
 from rcl_interfaces.msg import ListParametersResult
@@ -84,6 +84,7 @@ class McapRecorder(ClosingNode):
         super().__init__(RECORDER_NODE, **kwargs)
         # parameters
         self.params = NodeConfig(self, RecorderConfig)
+        self.add_on_set_parameters_callback(refuse_shared_changes)  # its stamp check uses them
         self.params.on_change(self._on_config)
         shared: SharedConfig = self.params.shared
         config: RecorderConfig = self.params.section

@@ -20,7 +20,8 @@ Clock modes (issue 4):
   ignored, and the held command is zeroed on every enable change, so a stale command never
   acts after a re-enable.
 
-Leaving the travel limits (``position_min_m`` .. ``position_max_m``) while enabled trips a
+Leaving the travel limits (``position_min_m`` .. ``position_max_m``, machine coordinates: the
+encoder reading plus the ``~/set_zero`` offset) while enabled trips a
 ``travel limit`` fault (output zero, latched).
 
 The watchdog runs on wall time in both modes and arms at the first command after an enable, so
@@ -35,7 +36,7 @@ from collections import Counter
 import math
 from typing import Callable, Optional
 
-from friction_drive_axis.core.errors import BackendError
+from friction_drive_axis.core.errors import BackendError, BackendStateError
 from friction_drive_axis.core.loop_timing import CommandLatency, LoopTiming
 from friction_drive_axis.hardware.backend import AxisBackend, Feedback
 
@@ -196,12 +197,15 @@ class ServoLoop:
         """
         Enable the output; False if it already was.
 
-        :raises BackendStateError: while a fault is latched.
+        :raises BackendStateError: while a fault is latched, or when enabling trips the axis at
+            once (outside the travel limits): the output stays off.
         """
         if self.backend.enabled:
             return False
         self.backend.enable()
         self._sync(now_s)
+        if not self.backend.enabled:
+            raise BackendStateError(f'tripped on enabling: {self.backend.fault}')
         return True
 
     def disable(self, now_s: float) -> None:
@@ -259,8 +263,10 @@ class ServoLoop:
             # (lockstep does not wait for an answer to a state that was never published)
             self._backend_error(err, now_s)
             return False
-        if not self._travel_min_m <= fb.position_m <= self._travel_max_m and self.enabled:
-            self.backend.trip(f'travel limit: position {fb.position_m!r} m outside '
+        # the travel limits are physical: machine coordinates, whatever ~/set_zero did
+        machine_m = fb.position_m + self.backend.zero_offset_m
+        if not self._travel_min_m <= machine_m <= self._travel_max_m and self.enabled:
+            self.backend.trip(f'travel limit: machine position {machine_m!r} m outside '
                               f'[{self._travel_min_m!r}, {self._travel_max_m!r}] m')
             self.counters['travel_trips'] += 1
             self._sync(now_s)
@@ -302,6 +308,7 @@ class ServoLoop:
             # zero force and wait for the answer to the next one
             self._write(0.0, now_s)
             self.tick += 1
-            self.waiting = self._publish_tick(now_s)
+            # (publishing can trip the axis again, at the travel limit: then nothing waits)
+            self.waiting = self._publish_tick(now_s) and self.enabled
         else:
             self._accept_from_ns = self._stamp_ns()

@@ -7,8 +7,7 @@ SingleThreadedExecutor and has far smaller timer maxima, which the 2 kHz loop ne
 the process segfaults at exit with the SHM transport unless ``executor.shutdown()`` runs first.
 :func:`spin_events` avoids both: it spins in slices of at most ``slice_s`` from a loop that
 checks ``rclpy.ok()``, and always shuts the executor down before :func:`run_node` destroys the
-node. :func:`refuse_shared_changes` is the on-set parameters callback of a node whose shared
-section is fixed at start-up.
+node.
 """
 
 import signal
