@@ -31,6 +31,9 @@ STEP_EVENTS = 'step_events'
 DIAGNOSTICS = '/diagnostics'
 #: rosgraph_msgs/Clock from a lockstep driver: t_k of the tick just published (absolute)
 CLOCK = '/clock'
+#: rcl_interfaces/msg/ParameterEvent, absolute: every node's parameter changes (recorded, so the
+#: analysis measures each plan with the parameters in effect at its start)
+PARAMETER_EVENTS = '/parameter_events'
 
 TOPIC_TYPES = {
     JOINT_STATES: 'sensor_msgs/msg/JointState',
@@ -41,6 +44,7 @@ TOPIC_TYPES = {
     STEP_EVENTS: 'diagnostic_msgs/msg/DiagnosticArray',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     CLOCK: 'rosgraph_msgs/msg/Clock',
+    PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
 }
 
 # -- controller_state layout ----------------------------------------------------------------------

@@ -152,3 +152,41 @@ def test_runs_without_configuration_or_samples_are_refused(bags):
     empty = run.joint_states.__class__.empty(('position', 'velocity', 'effort'))
     with pytest.raises(BagError, match='no joint_states'):
         analyse_run(type(run)(**{**run.__dict__, 'joint_states': empty}))
+
+
+def test_live_parameter_changes_apply_from_the_next_plan_on(bags):
+    from dataclasses import replace
+    from friction_drive_axis.bag.parameter_changes import ParameterChange
+    from friction_drive_axis.core.params_file import with_overrides
+    _, runs = bags
+    run = runs['pid']
+    first_log = int(run.joint_states.log_ns[0])
+    last_log = int(run.joint_states.log_ns[-1])
+    baseline = analyse_run(run).steps
+
+    def equal(a, b):  # (nan != nan: compare field by field)
+        return len(a) == len(b) and all(
+            same(x.metrics, y.metrics) and np.array_equal(x.metrics.delay_s, y.metrics.delay_s,
+                                                          equal_nan=True) for x, y in zip(a, b))
+    softer = {'controller.pid.kp_n_per_m': 1.5e5}
+    expected = analyse_run(replace(run, config=with_overrides(run.config, softer))).steps
+    assert not equal(expected, baseline)
+
+    def with_change(log_ns, node='/axis/axis_controller', name='pid.kp_n_per_m', value=1.5e5):
+        return replace(run, parameter_changes=[ParameterChange(log_ns, node, name, value)])
+    # set before the plan (ros2 param set, then ~/run): the re-simulation uses the new gain
+    before = analyse_run(with_change(first_log - 1))
+    assert equal(before.steps, expected)
+    # after the run, on another axis, or the per-step IMC switch: nothing changes
+    for change in (with_change(last_log + 1),
+                   with_change(first_log - 1, node='/other/axis_controller'),
+                   with_change(first_log - 1, name='imc.enabled', value=True)):
+        assert equal(analyse_run(change).steps, baseline)
+    # during the plan: measured with the values at its start, and said so
+    during = analyse_run(with_change((first_log + last_log) // 2))
+    assert equal(during.steps, baseline)
+    assert any('pid.kp_n_per_m changed' in n for n in during.notes)
+    # a value the schema refuses is skipped with a note
+    bad = analyse_run(with_change(first_log - 1, value=-1.0))
+    assert equal(bad.steps, baseline)
+    assert any('skipped' in n and 'kp_n_per_m' in n for n in bad.notes)

@@ -154,6 +154,25 @@ def test_free_running_module_samples_on_its_own_clock():
         assert fb.applied_force_n == backend.dac.applied_force_n(2.0)
 
 
+@pytest.mark.parametrize('mode', ['lockstep', 'free_running'])
+def test_the_force_reported_with_a_sample_is_the_one_that_acted_before_it(mode):
+    # lockstep: the module answers the last command with the sample that ends its period;
+    # free-running: the module latches a command at its next sample, so the last command sent
+    # acts after the sample now arriving, the one before it acted before
+    shared = from_flat(SharedConfig, {'rate_hz': 500.0, 'clock_mode': (
+        'lockstep' if mode == 'lockstep' else 'realtime')})
+    with CanBackend(shared, can_driver(mode=mode, stale_periods=50)) as backend:
+        backend.enable()
+        backend.read()
+        seen = []
+        backend.write_command(1.0, time.monotonic())
+        if mode == 'free_running':
+            backend.write_command(2.0, time.monotonic())
+        backend.monitor.handle = lambda msg, applied_n: seen.append(applied_n) or False
+        backend._handle(None)
+        assert seen == [backend.dac.applied_force_n(1.0)]
+
+
 def test_free_running_module_under_a_lockstep_clock_is_refused():
     driver = can_driver(mode='free_running')
     with pytest.raises(ConfigurationError, match='can.mode'):

@@ -7,6 +7,7 @@ import warnings
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis.bag.reader import BagReader
+from friction_drive_axis.bag.recorded import load_run
 from friction_drive_axis.bag.rosbag2_yaml import parse_offered_qos_profiles
 from friction_drive_axis.bag.run_config import NODE_PARAMETERS_RECORD, read_node_parameters
 from friction_drive_axis.bag.steps import COMPARED_FIELDS
@@ -165,9 +166,16 @@ def test_lockstep_run_recomputed_from_the_bag_equals_the_live_metrics(
     assert client.spin_until(lambda: len(events) >= 4, 60.0), logs
     live = [parse_step_event({kv.key: kv.value for kv in e.status[0].values}) for e in events]
     diagnostics = subscribe_diagnostics(client)
-    recorder_status(client, diagnostics, f'count {NAMESPACE}/step_events', 4)
+    counted = recorder_status(client, diagnostics, f'count {NAMESPACE}/step_events', 4)
+    # a live parameter change (after the plan) goes into the bag on /parameter_events
+    before = int(counted.get('count /parameter_events', '0') or 0)
+    controller = f'{NAMESPACE}/axis_controller'
+    assert client.set_parameters(controller, {'stale_timeout_s': 2.5})[0].successful
+    recorder_status(client, diagnostics, 'count /parameter_events', before + 1)
     assert ros_graph.stop(recorder) == 0
     (bag,) = (tmp_path / 'runs').iterdir()
+    changes = [(c.node, c.name, c.value) for c in load_run(bag).parameter_changes]
+    assert (controller, 'stale_timeout_s', 2.5) in changes
 
     code = analyze_bag.main([str(bag), '--json', '--ignore-events'])
     out, err = capsys.readouterr()

@@ -28,15 +28,15 @@ def nominal_metrics(config: AxisConfig, controller: str, reports: Sequence[StepR
     """
     Return the metrics of the plan of ``reports`` re-simulated without friction.
 
-    :param cache: results by plan shape (controller, start, relative steps and windows); a
-        plan already simulated is not simulated again.
+    :param cache: results by configuration and plan shape (controller, start, relative steps
+        and windows); a plan already simulated is not simulated again.
     """
     ordered = sorted(reports, key=lambda r: r.step_id)
     t0 = ordered[0].command_stamp_ns
     shift = round(NOMINAL_START_S * NS_PER_S) - t0
     start_m = ordered[0].target_m - ordered[0].size_m
-    key = (controller, start_m, tuple((r.command_stamp_ns - t0, r.size_m, r.target_m,
-                                       r.window_end_ns - t0) for r in ordered))
+    key = (config, controller, start_m, tuple((r.command_stamp_ns - t0, r.size_m, r.target_m,
+                                               r.window_end_ns - t0) for r in ordered))
     if key in cache:
         return cache[key]
     cfg = frictionless(with_controller(config, controller))

@@ -3,7 +3,8 @@ The axis signals of a bag as numpy arrays, ready for step analysis and figures.
 
 One pass over the bag (:class:`~friction_drive_axis.bag.reader.BagReader`) decodes the topics
 of one axis namespace (``friction_drive_axis.interface``): ``joint_states``, ``joint_command``,
-``setpoint``, ``controller_state``, ``enabled``, ``step_events`` and ``/diagnostics``. Times are
+``setpoint``, ``controller_state``, ``enabled``, ``step_events``, ``/diagnostics`` and
+``/parameter_events`` (:mod:`~friction_drive_axis.bag.parameter_changes`). Times are
 integer nanoseconds: ``stamp_ns`` the header stamp (what the analysis times everything by),
 ``log_ns`` the recorder's receive time. The run's configuration comes from the bag's own
 records (:func:`~friction_drive_axis.bag.run_config.config_from_records`).
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from friction_drive_axis import interface
+from friction_drive_axis.bag.parameter_changes import changes_of_event, ParameterChange
 from friction_drive_axis.bag.reader import BagReader, Progress, TopicInfo
 from friction_drive_axis.bag.run_config import config_from_records
 from friction_drive_axis.core.config import AxisConfig
@@ -81,6 +83,7 @@ class RecordedRun:
     warnings: List[str] = field(default_factory=list)
     truncated: bool = False
     size_bytes: int = 0
+    parameter_changes: List[ParameterChange] = field(default_factory=list)
 
     @property
     def rosbag2_metadata(self) -> Optional[Dict[str, Any]]:
@@ -190,8 +193,8 @@ class _Axis:
 
 def _role(name: str) -> Tuple[Optional[str], Optional[str]]:
     """Return (namespace, interface topic) of a topic name ((None, None): not an axis topic)."""
-    if name == interface.DIAGNOSTICS:
-        return None, interface.DIAGNOSTICS
+    if name in (interface.DIAGNOSTICS, interface.PARAMETER_EVENTS):
+        return None, name
     for rel, _ in _AXIS_TOPICS:
         if name.endswith('/' + rel):
             return name[:-len(rel) - 1] or '/', rel
@@ -202,6 +205,7 @@ def _load(reader: BagReader, namespace: Optional[str], progress: Optional[Progre
           ) -> RecordedRun:
     axes: Dict[str, _Axis] = {}
     diagnostics: List[StatusRecord] = []
+    changes: List[ParameterChange] = []
     roles: Dict[str, Tuple[Optional[str], Optional[str]]] = {}
     for topic, log, _, data in reader.messages(progress=progress):
         found = roles.get(topic.name)
@@ -215,6 +219,9 @@ def _load(reader: BagReader, namespace: Optional[str], progress: Optional[Progre
         msg = topic.decoder(data)
         if rel == interface.DIAGNOSTICS:
             diagnostics.extend(_status_records(msg, log))
+            continue
+        if rel == interface.PARAMETER_EVENTS:
+            changes.extend(changes_of_event(msg, log))
             continue
         axis = axes.get(prefix)
         if axis is None:
@@ -232,7 +239,8 @@ def _load(reader: BagReader, namespace: Optional[str], progress: Optional[Progre
         cols[interface.CONTROLLER_STATE].series(axis.state_names or ()),
         cols[interface.ENABLED].series(('enabled',)),
         sorted(axis.events, key=lambda e: e.log_ns), diagnostics, config, source,
-        list(reader.metadata), list(reader.warnings), reader.truncated, reader.size_bytes)
+        list(reader.metadata), list(reader.warnings), reader.truncated, reader.size_bytes,
+        changes)
 
 
 def _take(role: str, msg: Any, log: int, axis: _Axis) -> None:

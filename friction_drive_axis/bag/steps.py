@@ -9,9 +9,10 @@ way the metrics are recomputed on the recorded ``joint_states`` with the functio
 and the sequencer use, :func:`~friction_drive_axis.core.metrics.analyse_steps`, over the windows
 the sequencer uses (:func:`~friction_drive_axis.core.step_report.windows_of`), one call per plan
 (``resolved`` and ``first_after_reversal`` depend on the previous step of the same plan), with
-the configuration stored in the bag. So on a bag holding every sample the recomputed metrics
-equal the live ones bit for bit. Delta-t comes from each plan re-simulated without friction
-(:mod:`~friction_drive_axis.bag.nominal`).
+the configuration stored in the bag and the live parameter changes recorded before the plan
+(:mod:`~friction_drive_axis.bag.parameter_changes`). So on a bag holding every sample the
+recomputed metrics equal the live ones bit for bit. Delta-t comes from each plan re-simulated
+without friction (:mod:`~friction_drive_axis.bag.nominal`).
 """
 
 from dataclasses import dataclass, field, fields
@@ -20,6 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from friction_drive_axis.bag.event_steps import plans_from_events
 from friction_drive_axis.bag.nominal import nominal_metrics
+from friction_drive_axis.bag.parameter_changes import config_at, relevant_changes
 from friction_drive_axis.bag.recorded import RecordedRun
 from friction_drive_axis.bag.setpoint_steps import plans_from_setpoints
 from friction_drive_axis.bag.time_bases import segments, Signals
@@ -136,22 +138,40 @@ def analyse_run(run: RecordedRun, ignore_events: bool = False, nominal: bool = T
         source = 'setpoints'
     steps: List[AnalysedStep] = []
     cache: Dict[tuple, List[StepMetrics]] = {}
+    changes = relevant_changes(run.namespace, run.parameter_changes)
     for seg, reports in plans:
         controller = reports[0].controller
         if controller not in CONTROLLERS:
             controller = _infer_controller(run, config, reports, signals[seg])
         windows = windows_of(reports)
         sig = signals[seg]
-        reference = nominal_metrics(config, controller, reports, cache) if (
-            nominal and config.driver.plant.friction.model != 'none') else None
-        metrics = analyse_steps(sig.t_s, sig.y_m, windows, config.sequencer.metrics,
-                                config.shared.encoder.effective[0], reference)
+        plan_config = config
+        if changes:  # the parameters in effect when the plan's first step was commanded
+            start_log, end_log = _log_span(sig, reports)
+            plan_config = config_at(config, changes, start_log, notes)
+            during = sorted({c.name for c, _ in changes if start_log < c.log_ns <= end_log})
+            if during:
+                notes.append(f'plan {reports[0].plan_id} ran while {", ".join(during)} changed: '
+                             'measured with the values at its start')
+        reference = nominal_metrics(plan_config, controller, reports, cache) if (
+            nominal and plan_config.driver.plant.friction.model != 'none') else None
+        metrics = analyse_steps(sig.t_s, sig.y_m, windows, plan_config.sequencer.metrics,
+                                plan_config.shared.encoder.effective[0], reference)
         for report, m in zip(sorted(reports, key=lambda r: r.step_id), metrics):
             live = report.metrics if use_events else None
             steps.append(AnalysedStep(report.plan_id, report.step_id, report.kind, controller,
                                       report.command_stamp_ns, report.window_end_ns,
                                       report.size_m, report.target_m, m, live, seg))
     return Analysis(run, source, steps, bounds, notes)
+
+
+def _log_span(sig: Signals, reports: Sequence[StepReport]) -> Tuple[int, int]:
+    """Return the receive times of the samples at a plan's first step and window end."""
+    start = min(r.command_stamp_ns for r in reports)
+    end = max(r.window_end_ns for r in reports)
+    i, j = np.searchsorted(sig.stamp_ns, [start, end])
+    last = len(sig.log_ns) - 1
+    return int(sig.log_ns[min(i, last)]), int(sig.log_ns[min(j, last)])
 
 
 def _infer_controller(run: RecordedRun, config: AxisConfig, reports: Sequence[StepReport],

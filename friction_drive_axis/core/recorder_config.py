@@ -17,7 +17,8 @@ from friction_drive_axis.core.schema import param, Section, StrTuple
 
 #: everything the axis publishes (relative names resolve in the recorder's namespace)
 DEFAULT_TOPICS = StrTuple(('joint_states', 'joint_command', 'setpoint', 'controller_state',
-                           'enabled', 'step_events', '/diagnostics', '/clock'))
+                           'enabled', 'step_events', '/diagnostics', '/clock',
+                           '/parameter_events'))
 
 COMPRESSIONS = ('none', 'zstd', 'lz4')
 

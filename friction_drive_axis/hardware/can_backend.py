@@ -109,6 +109,7 @@ class CanBackend(AxisBackend):
         self._stale_s = cfg.stale_periods * shared.dt_s
         self._counter = 0                       # rolling counter of the last command
         self._applied_n = 0.0                   # force of the last command sent
+        self._applied_before_n = 0.0            # ... and of the one sent before it
         self._expected: Optional[int] = None    # lockstep: tick of the sample to wait for
         self._timeouts = 0                      # consecutive stale reads (lockstep timeouts)
         self._resync = False
@@ -171,12 +172,13 @@ class CanBackend(AxisBackend):
         self.link.send_command(code, enable, self._counter)
         if self._expected is not None:
             self._expected += 1
+        self._applied_before_n = self._applied_n
         self._applied_n = self.dac.force_n(code)
         return self._applied_n
 
     def _stop_output(self) -> None:
         # ENABLE = 0 with the last counter: replaces this period's command, starts no new one
-        self._applied_n = 0.0
+        self._applied_n = self._applied_before_n = 0.0
         if self.link.bus is None:
             return
         try:
@@ -185,8 +187,17 @@ class CanBackend(AxisBackend):
             self.counters['can_stop_send_errors'] += 1
 
     def _handle(self, msg: can.Message) -> bool:
-        """Process one received frame; True when it carried a fresh sample."""
-        return self.monitor.handle(msg, self._applied_n)
+        """
+        Process one received frame; True when it carried a fresh sample.
+
+        The force reported with a sample is the one that acted over the period it ends. In
+        lockstep that is the last command sent (the module answers it with this sample). A
+        free-running module latches a command at its next sample, so the last command sent
+        acts *after* the sample taken since, and the one before it acted before: exact when one
+        command arrives per module period, as the driver's cycle sends them.
+        """
+        return self.monitor.handle(msg, self._applied_n if self.lockstep
+                                   else self._applied_before_n)
 
     # -- lockstep and free-running waits -------------------------------------------------------
     def _await_lockstep(self) -> None:
