@@ -28,6 +28,10 @@
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- independent references in the tests: rosbags reads the bags back, mypy builds the
+       optional compiled core; python-control (pip install control) is used where present -->
+  <test_depend>python3-rosbags-pip</test_depend>
+  <test_depend>python3-mypy</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
 

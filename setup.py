@@ -52,7 +52,7 @@ setup(
          sorted(path for path in glob('config/*') if os.path.isfile(path))),
     ],
     install_requires=['setuptools'],
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest', 'control', 'rosbags', 'mypy']},
     ext_modules=compiled_extensions(),
     zip_safe=True,
     maintainer='friction_drive_axis maintainers',

@@ -17,7 +17,7 @@ from std_srvs.srv import SetBool, Trigger
 NS = '/axis_bringup'
 STARTED = re.compile(r'^\[bringup\]\s+(\w+): (\S+) started, pid (\d+)', re.MULTILINE)
 SERVICES = ((Trigger, f'{NS}/step_sequencer/run'), (SetBool, f'{NS}/axis_driver/enable'),
-            (SetBool, f'{NS}/axis_controller/set_imc'))
+            (SetBool, f'{NS}/axis_controller/set_imc'), (Trigger, f'{NS}/mcap_recorder/split'))
 
 
 def alive(pid: int) -> bool:
@@ -42,16 +42,19 @@ class Bringup:
 
     def __init__(self, graph, tmp_path: Path, extra=()) -> None:
         cfg = with_overrides(load_params_file(default_config_path()),
-                             {'driver.start_enabled': True})
+                             {'driver.start_enabled': True,
+                              'recorder.output_dir': str(tmp_path / 'runs')})
         params = tmp_path / 'axis.yaml'
         dump_params_file(cfg, params)
         self.graph = graph
+        self.tmp_path = tmp_path
         self.proc = graph.spawn([processes.find_executable('bringup'), '--params', str(params),
                                  '--namespace', NS, '--localhost', '--grace', '10',
                                  '--log-dir', str(tmp_path / 'logs'), *extra])
         client = graph.client('bringup_test')
         for srv_type, name in SERVICES:
-            if 'step_sequencer' in name and '--no-sequencer' in extra:
+            if ('step_sequencer' in name and '--no-sequencer' in extra
+                    or 'mcap_recorder' in name and '--no-record' in extra):
                 continue
             ready = client.node.create_client(srv_type, name).service_is_ready
             assert client.spin_until(lambda: ready() or self.proc.poll() is not None, 30.0), \
@@ -78,7 +81,8 @@ def started(ros_graph, tmp_path, request):
 
 @pytest.mark.ros
 def test_ctrl_c_stops_every_process(started):
-    assert set(started.children) == {'driver', 'controller', 'sequencer'}, started.output()
+    assert set(started.children) == {'driver', 'controller', 'sequencer', 'recorder'}, \
+        started.output()
     assert all(alive(pid) for pid in started.children.values())
     for name in started.children:  # each node's own log lines, prefixed with its name
         line = re.compile(rf'^\[{name}\]\s+\[INFO\]', re.MULTILINE)
@@ -86,12 +90,14 @@ def test_ctrl_c_stops_every_process(started):
     started.proc.send_signal(signal.SIGINT)
     assert started.proc.wait(timeout=20) == 0, started.output()
     assert not any(alive(pid) for pid in started.children.values())
-    assert re.search(r'exit codes: driver 0, controller 0, sequencer 0$', started.output(),
-                     re.MULTILINE), started.output()
+    assert re.search(r'exit codes: driver 0, controller 0, sequencer 0, recorder 0$',
+                     started.output(), re.MULTILINE), started.output()
+    (bag,) = (started.tmp_path / 'runs').iterdir()  # recorded by default, closed on Ctrl-C
+    assert (bag / 'metadata.yaml').is_file()
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('started', [('--no-sequencer',)], indirect=True)
+@pytest.mark.parametrize('started', [('--no-sequencer', '--no-record')], indirect=True)
 def test_a_dead_child_stops_the_others_and_fails(started):
     assert set(started.children) == {'driver', 'controller'}, started.output()
     os.kill(started.children['controller'], signal.SIGKILL)

@@ -23,6 +23,7 @@ from friction_drive_axis.core.tuning import tuned_pid
 import numpy as np
 import pytest
 
+pytest.importorskip('mypyc', reason='mypy (with mypyc) is a test dependency')
 ROOT = Path(__file__).resolve().parent.parent
 SOURCES = ('setup.py', 'setup.cfg', 'package.xml', 'resource', 'config', 'friction_drive_axis')
 

@@ -2,7 +2,6 @@
 
 import math
 
-import control
 from friction_drive_axis.core.config import MetricsConfig
 from friction_drive_axis.core.metrics import analyse_steps, centred_average, StepWindow, \
     summarize, windows_from_steps
@@ -14,6 +13,7 @@ RAW = MetricsConfig(transient_smoothing_s=0.0, settle_dwell_s=0.5)
 
 
 def second_order(zeta, wn, t):
+    control = pytest.importorskip('control')  # a test dependency, not a runtime one
     sys = control.tf([wn ** 2], [1.0, 2.0 * zeta * wn, wn ** 2])
     _, y = control.step_response(sys, t)
     return sys, y
@@ -27,7 +27,8 @@ def test_against_python_control_step_info(zeta, wn):
     tt = np.concatenate([np.arange(0.0, t0, DT), t0 + t])
     yy = np.concatenate([np.zeros(len(np.arange(0.0, t0, DT))), size * y])
     m = analyse_steps(tt, yy, [StepWindow(t0, size, size, t0 + 1.0)], RAW, 0.0)[0]
-    ref = control.step_info(sys, T=t, SettlingTimeThreshold=0.1, RiseTimeLimits=(0.1, 0.9))
+    ref = pytest.importorskip('control').step_info(sys, T=t, SettlingTimeThreshold=0.1,
+                                                   RiseTimeLimits=(0.1, 0.9))
     # first-sample crossings are quantised to dt; python-control uses the same first-sample rule
     assert m.rise_time_s == pytest.approx(ref['RiseTime'], abs=2 * DT)
     assert m.settling_time_s == pytest.approx(ref['SettlingTime'], abs=2 * DT)

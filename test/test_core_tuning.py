@@ -2,13 +2,13 @@
 
 import math
 
-import control
 from friction_drive_axis.core.config import PidConfig
 from friction_drive_axis.core.tuning import loop_margins, TUNED_PID, tuned_pid
 import pytest
 
 
 def python_control_margin(pid: PidConfig, rate, delay=0, mass=10.2, f_current=2000.0):
+    control = pytest.importorskip('control')  # a test dependency, not a runtime one
     ts = 1.0 / rate
     tau = 1.0 / (2.0 * math.pi * f_current)
     plant = control.sample_system(control.tf([1.0], [tau, 1.0]) * control.tf([1.0],

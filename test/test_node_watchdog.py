@@ -49,8 +49,8 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
                              'driver.plant.initial_position_m': 1e-6,
                              # realtime on this host (not real-time): 25-60 % of the commands
                              # act 2 or more samples late, which leaves PID + IMC 10-30 nm RMS
-                             # (README, realtime); PID alone holds to ~4 nm. This test is about
-                             # the watchdog, so realtime runs the PID alone.
+                             # (README, defaults per mode); PID alone holds to ~4 nm. This
+                             # test is about the watchdog, so realtime runs the PID alone.
                              'controller.imc.enabled': mode == 'lockstep'})
     period_s = config.shared.dt_s
     noise_m = config.shared.encoder.effective[0]
@@ -63,6 +63,10 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     controller = ros_graph.spawn('controller', params, namespace=nh.NS)
     driver = ros_graph.spawn('driver', params, namespace=nh.NS)
     assert client.spin_until(lambda: enabled and enabled[-1] and len(states) > 2000, 40.0)
+    # the controller too must be controlling (its own discovery of joint_states can lag this
+    # client's by seconds): a set-point stamped before its first sample would be history
+    diagnostics.wait(f'{nh.NS}/axis_controller', lambda v: v['driver_enabled'] == 'True'
+                     and int(v['samples']) > 1000, 30.0)
     # a step of +100 nm first: the restarted controller will be handed this set-point again
     # (transient-local history) and must not pull the axis back to it
     target = 1.1e-6
@@ -143,8 +147,8 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     # no jump when control resumes: a stale target would be a 1.1 um step. The excursion stays
     # within twice the band the settled loop showed before the kill (never tighter than the
     # encoder noise band: a restarted loop also passes the IMC warm-up and engage) plus the
-    # motion the disabled axis already had (released, the simulated axis rings at ~70 Hz with
-    # up to +-50 nm: the Dahl friction held over 100 us sub-steps injects energy; see report).
+    # motion the disabled axis already had (released with zero force, the carriage relaxes on
+    # the pre-rolling spring and rings at its ~70 Hz mode).
     ringing = np.max(np.abs(held - np.mean(held)))
     band = max(6.0 * noise_m + 10e-9, 2.0 * np.max(np.abs(before - np.mean(before)))) + ringing
     shift = np.median(after) - np.mean(held)

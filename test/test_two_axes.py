@@ -8,7 +8,7 @@ loop topic, or an axis settling at the other one's target (they are 5 um apart).
 Isolation is under test here, not control quality: realtime control needs the host to answer
 each state within a period, and four loop processes at 2 kHz share this 2-core VM with other
 suites, where commands often act 2-4 samples late. So the PID runs alone (its margin survives a
-few samples of delay, the IMC's does not: README, realtime stability) and the tolerance is
+few samples of delay, the IMC's does not: README, defaults per mode) and the tolerance is
 sub-micrometre.
 """
 

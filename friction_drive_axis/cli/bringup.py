@@ -3,12 +3,13 @@
 
 Usage::
 
-    bringup [--params FILE] [--namespace /axis] [--localhost] [--domain-id N] [--record]
+    bringup [--params FILE] [--namespace /axis] [--localhost] [--domain-id N] [--no-record]
             [--no-sequencer] [--log-dir DIR] [--grace S]
             [--campaign [--out runs] [--sizes 25e-9,50e-9] [--patterns updown,reverse]
                         [--steps 4] [--dwell 1.0]]
 
-Starts ``driver``, ``controller`` and ``step_sequencer`` (and ``recorder`` with ``--record``)
+Starts ``driver``, ``controller``, ``step_sequencer`` and ``recorder`` (not with ``--no-record``;
+it records to the file's ``recorder.output_dir``, ``runs`` by default)
 with ``--ros-args --params-file FILE -r __ns:=NAMESPACE``, prints each process's output lines
 prefixed with its name, and stops all of them (SIGINT, then SIGKILL after ``--grace`` seconds,
 by PID) on Ctrl-C / SIGTERM (exit code 0) or as soon as one of them exits (exit code 1).
@@ -167,7 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='keep DDS on 127.0.0.1 (the shipped loopback Fast DDS profile)')
     p.add_argument('--domain-id', type=int,
                    help="ROS_DOMAIN_ID (default: the environment's, else 0)")
-    p.add_argument('--record', action='store_true', help='start the MCAP recorder too')
+    p.add_argument('--record', action=argparse.BooleanOptionalAction, default=True,
+                   help='start the MCAP recorder (default; --no-record: do not)')
     p.add_argument('--no-sequencer', action='store_true', help='do not start step_sequencer')
     p.add_argument('--log-dir', help="directory for ROS_LOG_DIR and each process's output "
                    '(default: a temporary directory, removed after a clean stop)')

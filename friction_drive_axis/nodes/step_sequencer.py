@@ -100,6 +100,8 @@ class StepSequencerNode(Node):
         self._waiters: Dict[int, _Waiter] = {}
         self._last_sample_wall = None
         self._first_sample = threading.Event()
+        self._controller_answered = False  # a parameter call reached the controller
+        self._answer_wait_over = False
         self._bad_samples = 0
         ns = self.get_namespace().rstrip('/')
         self._controller = f'{ns}/{CONTROLLER_NODE}'
@@ -218,6 +220,18 @@ class StepSequencerNode(Node):
             if time.monotonic() > deadline:
                 return False
             time.sleep(0.02)
+        # that count is this writer's view; the controller's reader may match it later (seen
+        # here: 0.8 s, so the first set-point arrived late). A parameter call the controller
+        # answers proves its side of discovery: it learnt this node's request writer, which
+        # was announced after the setpoint writer (created first), so it knows that one too.
+        while not self._controller_answered and not self._answer_wait_over:
+            self._refresh_controller_mode()
+            if time.monotonic() > deadline:
+                self._answer_wait_over = True  # a controller without parameter services
+                self.get_logger().warning(f'{self._controller} does not answer parameter '
+                                          'requests: the first set-point may arrive late')
+            elif not self._controller_answered:
+                time.sleep(0.02)
         return True
 
     def _reply_when_done(self, start: Callable[[], Tuple[JobStarted, List[Action]]],
@@ -269,6 +283,8 @@ class StepSequencerNode(Node):
             self._mode_client.remove_pending_request(future)
             return
         values = future.result().values if future.result() is not None else []
+        if future.result() is not None:
+            self._controller_answered = True
         if len(values) == 1:
             self._set_mode(parameter_value_to_python(values[0]))
 
