@@ -3,6 +3,11 @@
 import json
 
 from friction_drive_axis.cli import design_report, simulate
+from friction_drive_axis.core.params_file import load_params_file, with_overrides
+from friction_drive_axis.core.plans import make_plan, step_sizes
+from friction_drive_axis.core.simulation import SIGNALS, simulate as run
+from friction_drive_axis.core.study import with_controller
+from friction_drive_axis.share import config_path
 import numpy as np
 import pytest
 
@@ -70,3 +75,18 @@ def test_design_report(capsys):
     rows = json.loads(capsys.readouterr().out)
     assert any(r['equation'] == '9' for r in rows)
     assert design_report.main(['--config', '/nonexistent.yaml']) == 2
+
+
+def test_out_file_holds_exactly_the_closed_loop_run(tmp_path, capsys):
+    # what test_lockstep_exact.py compares the ROS run with is what `simulate --out` writes
+    out = tmp_path / 'run.npz'
+    run_json(capsys, ['--pattern', 'reverse', '--step', '25e-9', '--steps', '3', '--dwell', '0.3',
+                      '--start', '0.1', '--seed', '7', '--no-nominal', '--out', str(out)])
+    config = with_overrides(load_params_file(config_path('axis_sim.yaml')),
+                            {'driver.plant.seed': 7})
+    expected = run(with_controller(config, 'pid+imc'),
+                   make_plan(step_sizes('reverse', 25e-9, 3), 0.3, start_s=0.1))
+    written = np.load(out)
+    assert sorted(written.files) == sorted(SIGNALS)
+    for name in SIGNALS:
+        assert written[name].tobytes() == expected.signals[name].tobytes(), name

@@ -336,6 +336,10 @@ def _spin_services(executor: MultiThreadedExecutor, node: Node, failed: List[boo
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as err:  # noqa: B902 - any error must stop the node, not hang it
+        if not node.context.ok():
+            # SIGINT/SIGTERM shut the context down while the executor was building its wait
+            # set ("the given context is not valid"): an orderly stop, not a failure
+            return
         failed.append(True)
         node.get_logger().fatal(f'service thread failed, shutting down: {err!r}')
         rclpy.try_shutdown()
