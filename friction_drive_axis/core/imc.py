@@ -35,6 +35,11 @@ from friction_drive_axis.core.filters import butterworth_lowpass
 MEAN_TIME_S = 0.1
 
 
+def clamp(value: float, limit: float) -> float:
+    """Return ``value`` limited to ``[-limit, limit]``."""
+    return limit if value > limit else -limit if value < -limit else value
+
+
 class ImcCompensator:
     """
     Disturbance observer producing the IMC compensation force.
@@ -100,8 +105,7 @@ class ImcCompensator:
         self._filter.reset(hold_n / self.mass_eq_kg)
         self._warmup_left = self._warmup_samples
         self.a_pred = self.a_meas = self.error_filtered = 0.0
-        lim = self.config.limit_n
-        self.estimate_n = self.estimate_mean_n = lim if hold_n > lim else max(hold_n, -lim)
+        self.estimate_n = self.estimate_mean_n = clamp(hold_n, self.config.limit_n)
         self.compensation_n = 0.0
         self.engaged = False
 

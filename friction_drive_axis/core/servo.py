@@ -19,7 +19,7 @@ from typing import Optional, Tuple
 from friction_drive_axis.core.actuator import ForceDac
 from friction_drive_axis.core.config import (check_controller, ControllerConfig, SharedConfig,
                                              transport_delay_samples)
-from friction_drive_axis.core.imc import ImcCompensator, MEAN_TIME_S
+from friction_drive_axis.core.imc import clamp, ImcCompensator, MEAN_TIME_S
 from friction_drive_axis.core.pid import Pid
 from friction_drive_axis.core.profiles import ReferenceProfile
 
@@ -154,9 +154,7 @@ class AxisController:
             # carry encoder noise): at rest the IMC estimate equals the applied force, so on
             # engaging the integrator gives that up; on disengaging it takes the IMC's mean
             # (what the IMC takes over is at most its clamp)
-            lim = imc.config.limit_n
-            held = self.applied_mean_n
-            self.pid.absorb(-(lim if held > lim else max(held, -lim)) if engaged
+            self.pid.absorb(-clamp(self.applied_mean_n, imc.config.limit_n) if engaged
                             else imc.estimate_mean_n)
             self._engaged = engaged
         self.feedforward_n = ff
