@@ -12,13 +12,13 @@ PACKAGE_NAME = 'friction_drive_axis'
 # implements an executable adds its line here; test/test_colcon_build.py reads this list.
 # ---------------------------------------------------------------------------------------------
 CONSOLE_SCRIPTS = [
-    'driver = friction_drive_axis.nodes.driver:main',
-    'controller = friction_drive_axis.nodes.controller:main',
+    'driver = friction_drive_axis.nodes.driver.node:main',
+    'controller = friction_drive_axis.nodes.controller.node:main',
     'simulate = friction_drive_axis.cli.simulate:main',
     'design_report = friction_drive_axis.cli.design_report:main',
-    'step_sequencer = friction_drive_axis.nodes.step_sequencer:main',
+    'step_sequencer = friction_drive_axis.nodes.sequencer.node:main',
     'bringup = friction_drive_axis.cli.bringup:main',
-    'recorder = friction_drive_axis.nodes.recorder:main',
+    'recorder = friction_drive_axis.nodes.recorder.node:main',
     'analyze_bag = friction_drive_axis.cli.analyze_bag:main',
 ]
 
@@ -28,8 +28,10 @@ CONSOLE_SCRIPTS = [
 # the .py files stay the one implementation, the compiled build gives the same results bit for
 # bit (test/test_core_compiled.py). `make compiled` builds it into build/compiled for the bench.
 # ---------------------------------------------------------------------------------------------
-COMPILED_MODULES = ['actuator', 'encoder', 'filters', 'friction', 'imc', 'pid', 'plant',
-                    'profiles', 'servo', 'setpoints', 'simulation', 'timebase']
+COMPILED_MODULES = ['core.plant.actuator', 'core.plant.encoder', 'core.plant.friction',
+                    'core.plant.model', 'core.control.controller', 'core.control.filters',
+                    'core.control.imc', 'core.control.pid', 'core.control.reference',
+                    'core.control.setpoints', 'core.simulation.closed_loop', 'timebase']
 
 
 def compiled_extensions():
@@ -37,7 +39,7 @@ def compiled_extensions():
     if os.environ.get('FRICTION_DRIVE_AXIS_MYPYC') != '1':
         return []
     from mypyc.build import mypycify
-    return mypycify([f'{PACKAGE_NAME}/core/{name}.py' for name in COMPILED_MODULES],
+    return mypycify([f'{PACKAGE_NAME}/{name.replace(".", "/")}.py' for name in COMPILED_MODULES],
                     opt_level='3')
 
 

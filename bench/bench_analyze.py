@@ -22,15 +22,15 @@ import sys
 import tempfile
 import time
 
+from friction_drive_axis.analysis.recorded import load_run
 from friction_drive_axis.bag.reader import BagReader
-from friction_drive_axis.bag.recorded import load_run
-from friction_drive_axis.bag.simulated import write_simulated_bag
 from friction_drive_axis.cli import analyze_bag
 from friction_drive_axis.cli.common import load_config
-from friction_drive_axis.core.plans import make_plan, step_sizes
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
+from simulated_bag import write_simulated_bag
 
 
 def timed(label: str, count: int, fn) -> float:

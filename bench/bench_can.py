@@ -15,10 +15,11 @@ import statistics
 import time
 from typing import List
 
-from friction_drive_axis.core.config import DriverConfig, SharedConfig
-from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.hardware.axis_io_codec import AxisIoCodec
-from friction_drive_axis.hardware.can_backend import CanBackend
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.hardware.can.backend import CanBackend
+from friction_drive_axis.hardware.can.codec import AxisIoCodec
 from friction_drive_axis.hardware.sim_backend import SimBackend
 
 

@@ -11,15 +11,15 @@ import argparse
 import statistics
 import time
 
-from friction_drive_axis.core import plant as plant_module
-from friction_drive_axis.core.config import AxisConfig
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.schema import to_flat
-from friction_drive_axis.core.servo import AxisController
-from friction_drive_axis.core.simulation import simulate
-from friction_drive_axis.core.tuning import tuned_pid
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import with_overrides
+from friction_drive_axis.core.config.schema import to_flat
+from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.control.tuning import tuned_pid
+from friction_drive_axis.core.plant import model as plant_module
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.core.simulation.closed_loop import simulate
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 
 
 def config_at(rate: float, imc: bool = True) -> AxisConfig:

@@ -20,9 +20,9 @@ import tempfile
 import time
 from typing import Dict, List
 
-from friction_drive_axis.core.params_file import dump_params_file, load_params_file
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.processes import find_executable
+from friction_drive_axis.cli.processes import find_executable
+from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
+                                                         with_overrides)
 from friction_drive_axis.share import config_path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'test'))

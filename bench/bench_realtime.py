@@ -22,8 +22,8 @@ import sys
 import tempfile
 import time
 
-from friction_drive_axis.core.params_file import dump_params_file, load_params_file
-from friction_drive_axis.core.params_file import with_overrides
+from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
+                                                         with_overrides)
 from friction_drive_axis.share import config_path
 import numpy as np
 from sensor_msgs.msg import JointState

@@ -23,7 +23,7 @@ import time
 TEST_DIR = Path(__file__).resolve().parent.parent / 'test'
 sys.path.insert(0, str(TEST_DIR))
 
-from friction_drive_axis.processes import ros_env  # noqa: E402
+from friction_drive_axis.cli.processes import ros_env  # noqa: E402
 import ros_harness  # noqa: E402
 
 

@@ -23,8 +23,8 @@ import time
 from typing import Dict, List
 
 from diagnostic_msgs.msg import DiagnosticArray
-from friction_drive_axis.core.params_file import dump_params_file, load_params_file
-from friction_drive_axis.core.params_file import with_overrides
+from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
+                                                         with_overrides)
 from friction_drive_axis.nodes.messages import diagnostic_values
 from friction_drive_axis.share import config_path
 from std_srvs.srv import Trigger

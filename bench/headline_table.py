@@ -8,9 +8,9 @@ staircase and reverse, both encoder presets; medians over 6 steps of 1 s each.
 import argparse
 from pathlib import Path
 
-from friction_drive_axis.core.params_file import load_params_file, with_overrides
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.study import delay_removed_fraction, run_case
+from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
+from friction_drive_axis.core.simulation.study import delay_removed_fraction, run_case
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 
 CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'axis_sim.yaml'
 

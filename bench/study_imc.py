@@ -9,9 +9,9 @@ PID + IMC removes.
 
 from pathlib import Path
 
-from friction_drive_axis.core.params_file import load_params_file, with_overrides
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.study import run_case
+from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
+from friction_drive_axis.core.simulation.study import run_case
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 import numpy as np
 
 CONFIG = load_params_file(Path(__file__).resolve().parent.parent / 'config' / 'axis_sim.yaml')

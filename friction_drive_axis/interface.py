@@ -5,9 +5,9 @@ ROS-free on purpose: the nodes build their publishers from it and the bag analys
 recordings with it, so the two cannot drift apart. Standard message types only (an ament_python
 package cannot generate interfaces); every number on a topic is SI (REP 103). Names are relative,
 so a namespace (``/axis`` by default) puts several axes side by side.
-"""
 
-from friction_drive_axis.core.servo import STATE_FIELDS
+A leaf of the package: it imports nothing from it, and every layer may import it.
+"""
 
 # -- topics ---------------------------------------------------------------------------------------
 #: sensor_msgs/JointState from the driver, one per servo tick: position = encoder [m],
@@ -47,9 +47,17 @@ TOPIC_TYPES = {
     PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
 }
 
+#: what the recorder records by default (relative names resolve in its namespace)
+RECORDED_TOPICS = (JOINT_STATES, JOINT_COMMAND, SETPOINT, CONTROLLER_STATE, ENABLED, STEP_EVENTS,
+                   DIAGNOSTICS, CLOCK, PARAMETER_EVENTS)
+
 # -- controller_state layout ----------------------------------------------------------------------
-#: names of the controller_state values, in order (SI units, the names carry them)
-CONTROLLER_STATE_FIELDS = STATE_FIELDS
+#: names of the controller_state values, in order (SI units, the names carry them): the layout of
+#: ``AxisController.state_values()``
+CONTROLLER_STATE_FIELDS = ('target_m', 'reference_m', 'position_m', 'error_m', 'p_term_n',
+                           'i_term_n', 'd_term_n', 'feedforward_n', 'imc_a_pred_m_s2',
+                           'imc_a_meas_m_s2', 'imc_error_filtered_m_s2', 'imc_estimate_n',
+                           'imc_compensation_n', 'output_n', 'applied_n')
 
 # -- step_events keys ----------------------------------------------------------------------------
 #: key/value pairs of the single DiagnosticStatus of a step event (values are strings; floats

@@ -9,11 +9,11 @@ against the simulated backend and the CAN backend.
 import math
 from typing import Any, Optional, Sequence
 
-from friction_drive_axis.core.config import DriverConfig, SharedConfig
-from friction_drive_axis.core.errors import BackendError, BackendStateError, \
-    BackendTimeoutError
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.schema import from_flat
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
 from friction_drive_axis.hardware.backend import AxisBackend, Feedback
 import pytest
 

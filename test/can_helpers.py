@@ -4,11 +4,12 @@ import itertools
 import os
 from typing import Any, Dict, List
 
-from friction_drive_axis.core.config import AxisConfig, DriverConfig
-from friction_drive_axis.core.plans import StepPlan
-from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.core.servo import AxisController
-from friction_drive_axis.core.setpoints import SetpointSchedule
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.core.steps.plans import StepPlan
 from friction_drive_axis.hardware.backend import AxisBackend
 
 _channels = itertools.count()
@@ -33,7 +34,7 @@ def can_driver(base: DriverConfig = None, **can_values: Any) -> DriverConfig:
 
 def closed_loop(backend: AxisBackend, config: AxisConfig, plan: StepPlan) -> Dict[str, List]:
     """
-    Run ``core.simulation.simulate``'s lockstep order with a backend in place of the plant.
+    Run ``core.simulation.closed_loop.simulate``'s lockstep order with a backend as the plant.
 
     Per tick: read, reset the controller at k = 0, target in effect, update, write. The
     backend must be open and enabled; the watchdog is never armed (no feed).

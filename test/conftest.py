@@ -12,7 +12,7 @@ import os
 import shutil
 import tempfile
 
-from friction_drive_axis.processes import ros_env
+from friction_drive_axis.cli.processes import ros_env
 import pytest
 from ros_harness import lease_domain_id, RosGraph
 

@@ -12,15 +12,15 @@ import time
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from friction_drive_axis import joint_state_cdr as cdr
-from friction_drive_axis.core.config import AxisConfig
-from friction_drive_axis.core.params_file import dump_params_file, load_params_file
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.core.plans import StepPlan
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.servo import AxisController
-from friction_drive_axis.core.setpoints import SetpointSchedule
-from friction_drive_axis.core.simulation import simulate, SimulationResult
+from friction_drive_axis import cdr
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
+                                                         with_overrides)
+from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.core.simulation.closed_loop import simulate, SimulationResult
+from friction_drive_axis.core.steps.plans import StepPlan
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.qos import DEEP_READER_QOS, ENABLED_QOS, SETPOINT_QOS
 from friction_drive_axis.share import config_path
@@ -283,7 +283,7 @@ def reference_run(config: AxisConfig, plan: StepPlan,
                   events: Sequence[Tuple[int, Callable[[Any, Any, float], None]]] = ()
                   ) -> Dict[str, np.ndarray]:
     """
-    Run the lockstep loop of ``core.simulation.simulate`` with changes at given ticks.
+    Run the lockstep loop of ``core.simulation.closed_loop.simulate`` with changes at given ticks.
 
     ``events`` are ``(tick, fn(ctrl, schedule, y))``, applied at the sample boundary before
     that tick's update, in the order the controller node applies queued changes. Returns the

@@ -18,8 +18,9 @@ import subprocess
 import tempfile
 from typing import Any, Optional, Union
 
-from friction_drive_axis import processes
+from friction_drive_axis.cli import processes
 from friction_drive_axis.nodes.graph_client import GraphClient
+import process_inspection
 import yaml
 
 DOMAIN_IDS = range(1, 102)  # 0 is everyone's default; above 101 ports clash on Linux
@@ -73,7 +74,8 @@ class RosGraph:
         self.grace_s = grace_s
         self.domain_id, self._lease_fd = lease_domain_id()
         # Ports an earlier, killed run left on this domain would hand their stale state on.
-        processes.remove_orphan_ports(processes.domain_port_files(self.domain_id))
+        process_inspection.remove_orphan_ports(
+            process_inspection.domain_port_files(self.domain_id))
         self.log_dir = self.work_dir / 'ros_log'
         self.env = processes.ros_env(self.domain_id, self.log_dir)
         self.procs: list[subprocess.Popen] = []
@@ -126,18 +128,18 @@ class RosGraph:
 
     def close(self) -> None:
         """Close the clients, stop every process, clean /dev/shm and release the domain id."""
-        ports = processes.domain_port_files(self.domain_id)
+        ports = process_inspection.domain_port_files(self.domain_id)
         try:
             # The ports our processes own now: if a peer gets killed, they lose their lock file.
             for pid in [os.getpid()] + [proc.pid for proc in self.procs if proc.poll() is None]:
-                ports |= processes.shm_owned(pid)
+                ports |= process_inspection.shm_owned(pid)
             for client in self._clients:
                 client.close()
         finally:
             try:
                 processes.stop(self.procs, self.grace_s)
-                processes.clean_shm()
-                processes.remove_orphan_ports(ports)
+                process_inspection.clean_shm()
+                process_inspection.remove_orphan_ports(ports)
             finally:
                 self._clients.clear()
                 if self._lease_fd is not None:

@@ -4,11 +4,11 @@ import io
 import shutil
 import warnings
 
+from friction_drive_axis.bag.bag_folder import Recording
+from friction_drive_axis.bag.metadata_yaml import QosProfile
 from friction_drive_axis.bag.reader import BagReader, BagWarning
-from friction_drive_axis.bag.recording import Recording
-from friction_drive_axis.bag.rosbag2_yaml import QosProfile
-from friction_drive_axis.core.errors import BagError
-from friction_drive_axis.core.recorder_config import RecorderConfig
+from friction_drive_axis.core.config.recorder import RecorderConfig
+from friction_drive_axis.errors import BagError
 from mcap.reader import make_reader
 from mcap.writer import Writer
 import pytest

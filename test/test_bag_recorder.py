@@ -3,13 +3,14 @@
 import logging
 
 from builtin_interfaces.msg import Time
+from friction_drive_axis.bag.metadata_yaml import QosProfile
 from friction_drive_axis.bag.reader import BagReader
-from friction_drive_axis.bag.recorder import (BagRecorder, gap_text, params_files_from_argv,
-                                              subscription_profile)
-from friction_drive_axis.bag.rosbag2_yaml import QosProfile
 from friction_drive_axis.bag.run_config import (CONFIG_RECORD, NODE_PARAMETERS_RECORD,
                                                 PARAMS_FILE_RECORD)
-from friction_drive_axis.core.recorder_config import RecorderConfig
+from friction_drive_axis.core.config.recorder import RecorderConfig
+from friction_drive_axis.nodes.recorder.bag_recorder import (BagRecorder, gap_text,
+                                                             params_files_from_argv,
+                                                             subscription_profile)
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 

@@ -1,9 +1,9 @@
 """The YAML rosbag2 stores: offered_qos_profiles and the bag metadata, as yaml-cpp writes them."""
 
-from friction_drive_axis.bag.rosbag2_yaml import (bag_metadata_tree, dump_metadata_yaml,
-                                                  dump_offered_qos_profiles, dump_yaml,
-                                                  FileRecord, parse_offered_qos_profiles,
-                                                  QosProfile, TopicRecord)
+from friction_drive_axis.bag.metadata_yaml import (bag_metadata_tree, dump_metadata_yaml,
+                                                   dump_offered_qos_profiles, dump_yaml,
+                                                   FileRecord, parse_offered_qos_profiles,
+                                                   QosProfile, TopicRecord)
 from rosbags.interfaces import QosDurability, QosHistory, QosReliability
 from rosbags.rosbag2.metadata import parse_qos
 import yaml

@@ -2,14 +2,13 @@
 
 from pathlib import Path
 
-from friction_drive_axis.bag.run_config import (config_from_records, CONFIG_RECORD,
-                                                config_record, effective_params_tree,
-                                                NODE_PARAMETERS_RECORD, node_parameters_record,
-                                                PARAMS_FILE_RECORD, params_file_record,
-                                                read_node_parameters)
-from friction_drive_axis.core.config import AxisConfig
-from friction_drive_axis.core.errors import ConfigurationError
-from friction_drive_axis.core.params_file import load_params_file, parse_params
+from friction_drive_axis.bag.run_config import (config_from_records, CONFIG_RECORD, config_record,
+                                                effective_params_tree, NODE_PARAMETERS_RECORD,
+                                                node_parameters_record, PARAMS_FILE_RECORD,
+                                                params_file_record, read_node_parameters)
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import load_params_file, parse_params
+from friction_drive_axis.errors import ConfigurationError
 import pytest
 import yaml
 

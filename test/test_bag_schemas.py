@@ -4,9 +4,10 @@ import json
 from pathlib import Path
 import sys
 
-from friction_drive_axis.bag.schemas import (ament_prefixes, DefinitionNotFoundError,
-                                             first_field_type, MessageDefinitions,
-                                             parse_dependencies, SEPARATOR, split_type_name)
+from friction_drive_axis.bag.message_definitions import (ament_prefixes, DefinitionNotFoundError,
+                                                         first_field_type, MessageDefinitions,
+                                                         parse_dependencies, SEPARATOR,
+                                                         split_type_name)
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 import pytest

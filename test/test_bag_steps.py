@@ -3,22 +3,22 @@
 import math
 from pathlib import Path
 
+from friction_drive_axis.analysis.recorded import load_run
+from friction_drive_axis.analysis.steps import analyze_run, COMPARED_FIELDS
+from friction_drive_axis.analysis.time_bases import segments
+from friction_drive_axis.bag.bag_folder import Recording
+from friction_drive_axis.bag.metadata_yaml import QosProfile
 from friction_drive_axis.bag.reader import BagReader
-from friction_drive_axis.bag.recorded import load_run
-from friction_drive_axis.bag.recording import Recording
-from friction_drive_axis.bag.rosbag2_yaml import QosProfile
-from friction_drive_axis.bag.simulated import write_simulated_bag
-from friction_drive_axis.bag.steps import analyse_run, COMPARED_FIELDS
-from friction_drive_axis.bag.time_bases import segments
-from friction_drive_axis.core.errors import BagError
-from friction_drive_axis.core.params_file import load_params_file
-from friction_drive_axis.core.plans import make_plan, PlannedStep, StepPlan
-from friction_drive_axis.core.recorder_config import RecorderConfig
-from friction_drive_axis.core.sequencing import StepSequencer
-from friction_drive_axis.core.simulation import simulate
-from friction_drive_axis.core.study import run_case, with_controller
+from friction_drive_axis.core.config.params_file import load_params_file
+from friction_drive_axis.core.config.recorder import RecorderConfig
+from friction_drive_axis.core.simulation.closed_loop import simulate
+from friction_drive_axis.core.simulation.study import run_case, with_controller
+from friction_drive_axis.core.steps.plans import make_plan, PlannedStep, StepPlan
+from friction_drive_axis.errors import BagError
+from friction_drive_axis.nodes.sequencer.sequencer import StepSequencer
 import numpy as np
 import pytest
+from simulated_bag import write_simulated_bag
 
 CONFIG = load_params_file(Path(__file__).resolve().parent.parent / 'config' / 'axis_sim.yaml')
 SIZES = (25e-9, 25e-9, -25e-9, 25e-9)
@@ -45,7 +45,7 @@ def same(a, b):
 def test_recomputed_metrics_equal_the_live_ones(bags):
     _, runs = bags
     for controller, run in runs.items():
-        analysis = analyse_run(run, nominal=False)
+        analysis = analyze_run(run, nominal=False)
         assert analysis.source == 'step_events'
         assert [s.controller for s in analysis.steps] == [controller] * len(SIZES)
         assert all(s.live is not None and not s.mismatches() for s in analysis.steps)
@@ -56,8 +56,8 @@ def test_recomputed_metrics_equal_the_live_ones(bags):
 def test_steps_from_setpoints_give_the_same_windows_and_metrics(bags):
     _, runs = bags
     for controller, run in runs.items():
-        live = analyse_run(run, nominal=False).steps
-        found = analyse_run(run, ignore_events=True, nominal=False)
+        live = analyze_run(run, nominal=False).steps
+        found = analyze_run(run, ignore_events=True, nominal=False)
         assert found.source == 'setpoints'
         assert [(s.time_ns, s.window_end_ns, s.size_m, s.target_m, s.kind, s.controller)
                 for s in found.steps] == [(s.time_ns, s.window_end_ns, s.size_m, s.target_m,
@@ -70,12 +70,12 @@ def test_delta_t_equals_simulate(bags):
     plan, runs = bags
     for controller, run in runs.items():
         expected = [m.delay_s for m in run_case(CONFIG, plan, controller).metrics]
-        got = [s.metrics.delay_s for s in analyse_run(run).steps]
+        got = [s.metrics.delay_s for s in analyze_run(run).steps]
         # simulate, the sequencer and the analysis of a bag all time samples with ns_to_s
         np.testing.assert_array_equal(got, expected)  # bit for bit, nan where undefined
         assert sum(math.isfinite(d) for d in got) >= (4 if controller == 'pid+imc' else 2)
-    pid = analyse_run(runs['pid']).summaries()['pid']['median_delay_s']
-    imc = analyse_run(runs['pid+imc']).summaries()['pid+imc']['median_delay_s']
+    pid = analyze_run(runs['pid']).summaries()['pid']['median_delay_s']
+    imc = analyze_run(runs['pid+imc']).summaries()['pid+imc']['median_delay_s']
     assert imc < 0.2 * pid
 
 
@@ -103,7 +103,7 @@ def test_single_step_window_replays_the_sequencer(tmp_path):
     (report,) = reports
     assert report.target_m == step.target_m and report.size_m == 25e-9
     write_simulated_bag(tmp_path / 'single', cfg, plan, 'pid+imc', events=False)
-    found = analyse_run(load_run(tmp_path / 'single'), nominal=False)
+    found = analyze_run(load_run(tmp_path / 'single'), nominal=False)
     (got,) = found.steps
     assert found.source == 'setpoints' and got.kind == 'step' and got.size_m == 25e-9
     assert got.window_end_ns == report.window_end_ns < step.time_ns + 1_000_000_000
@@ -135,11 +135,11 @@ def test_time_base_restart_splits_the_recording(tmp_path, bags):
     rec.close()
     run = load_run(tmp_path / 'merged')
     assert len(segments(run.joint_states.stamp_ns)) == 2
-    analysis = analyse_run(run, nominal=False)
+    analysis = analyze_run(run, nominal=False)
     assert [s.segment for s in analysis.steps] == [0] * 4 + [1] * 4
     assert [s.controller for s in analysis.steps] == ['pid'] * 4 + ['pid+imc'] * 4
     assert all(not s.mismatches() for s in analysis.steps)
-    again = analyse_run(run, ignore_events=True, nominal=False)
+    again = analyze_run(run, ignore_events=True, nominal=False)
     assert [s.controller for s in again.steps] == ['pid'] * 4 + ['pid+imc'] * 4
     assert all(same(a.metrics, b.live) for a, b in zip(again.steps, analysis.steps))
 
@@ -148,45 +148,45 @@ def test_runs_without_configuration_or_samples_are_refused(bags):
     _, runs = bags
     run = runs['pid']
     with pytest.raises(BagError, match='no usable configuration'):
-        analyse_run(type(run)(**{**run.__dict__, 'config': None}))
+        analyze_run(type(run)(**{**run.__dict__, 'config': None}))
     empty = run.joint_states.__class__.empty(('position', 'velocity', 'effort'))
     with pytest.raises(BagError, match='no joint_states'):
-        analyse_run(type(run)(**{**run.__dict__, 'joint_states': empty}))
+        analyze_run(type(run)(**{**run.__dict__, 'joint_states': empty}))
 
 
 def test_live_parameter_changes_apply_from_the_next_plan_on(bags):
     from dataclasses import replace
-    from friction_drive_axis.bag.parameter_changes import ParameterChange
-    from friction_drive_axis.core.params_file import with_overrides
+    from friction_drive_axis.analysis.parameter_changes import ParameterChange
+    from friction_drive_axis.core.config.params_file import with_overrides
     _, runs = bags
     run = runs['pid']
     first_log = int(run.joint_states.log_ns[0])
     last_log = int(run.joint_states.log_ns[-1])
-    baseline = analyse_run(run).steps
+    baseline = analyze_run(run).steps
 
     def equal(a, b):  # (nan != nan: compare field by field)
         return len(a) == len(b) and all(
             same(x.metrics, y.metrics) and np.array_equal(x.metrics.delay_s, y.metrics.delay_s,
                                                           equal_nan=True) for x, y in zip(a, b))
     softer = {'controller.pid.kp_n_per_m': 1.5e5}
-    expected = analyse_run(replace(run, config=with_overrides(run.config, softer))).steps
+    expected = analyze_run(replace(run, config=with_overrides(run.config, softer))).steps
     assert not equal(expected, baseline)
 
     def with_change(log_ns, node='/axis/axis_controller', name='pid.kp_n_per_m', value=1.5e5):
         return replace(run, parameter_changes=[ParameterChange(log_ns, node, name, value)])
     # set before the plan (ros2 param set, then ~/run): the re-simulation uses the new gain
-    before = analyse_run(with_change(first_log - 1))
+    before = analyze_run(with_change(first_log - 1))
     assert equal(before.steps, expected)
     # after the run, on another axis, or the per-step IMC switch: nothing changes
     for change in (with_change(last_log + 1),
                    with_change(first_log - 1, node='/other/axis_controller'),
                    with_change(first_log - 1, name='imc.enabled', value=True)):
-        assert equal(analyse_run(change).steps, baseline)
+        assert equal(analyze_run(change).steps, baseline)
     # during the plan: measured with the values at its start, and said so
-    during = analyse_run(with_change((first_log + last_log) // 2))
+    during = analyze_run(with_change((first_log + last_log) // 2))
     assert equal(during.steps, baseline)
     assert any('pid.kp_n_per_m changed' in n for n in during.notes)
     # a value the schema refuses is skipped with a note
-    bad = analyse_run(with_change(first_log - 1, value=-1.0))
+    bad = analyze_run(with_change(first_log - 1, value=-1.0))
     assert equal(bad.steps, baseline)
     assert any('skipped' in n and 'kp_n_per_m' in n for n in bad.notes)

@@ -5,12 +5,12 @@ import warnings
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from friction_drive_axis.bag.bag_folder import (file_name, header_stamp_ns, new_bag_dir, Recording,
+                                                StampCheck)
+from friction_drive_axis.bag.message_definitions import MessageDefinitions
+from friction_drive_axis.bag.metadata_yaml import parse_offered_qos_profiles, QosProfile
 from friction_drive_axis.bag.reader import BagReader
-from friction_drive_axis.bag.recording import (file_name, header_stamp_ns, new_bag_dir,
-                                               Recording, StampCheck)
-from friction_drive_axis.bag.rosbag2_yaml import parse_offered_qos_profiles, QosProfile
-from friction_drive_axis.bag.schemas import MessageDefinitions
-from friction_drive_axis.core.recorder_config import RecorderConfig
+from friction_drive_axis.core.config.recorder import RecorderConfig
 from mcap.reader import make_reader
 import pytest
 from rclpy.serialization import serialize_message

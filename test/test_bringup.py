@@ -6,11 +6,10 @@ import re
 import signal
 import time
 
-from friction_drive_axis import processes
-from friction_drive_axis.cli import bringup
+from friction_drive_axis.cli import bringup, launcher, processes
 from friction_drive_axis.cli.common import default_config_path, EXIT_USAGE
-from friction_drive_axis.core.params_file import dump_params_file, load_params_file
-from friction_drive_axis.core.params_file import with_overrides
+from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
+                                                         with_overrides)
 import pytest
 from std_srvs.srv import SetBool, Trigger
 
@@ -129,10 +128,10 @@ def test_a_domain_id_from_the_environment_is_checked_before_anything_starts(
 
 def test_environment_keeps_or_replaces_discovery(tmp_path):
     base = {'ROS_DOMAIN_ID': '7', 'ROS_LOCALHOST_ONLY': '1', 'PATH': os.environ['PATH']}
-    env = bringup.make_env(True, None, tmp_path, base)
+    env = launcher.make_env(True, None, tmp_path, base)
     assert env['ROS_DOMAIN_ID'] == '7' and 'ROS_LOCALHOST_ONLY' not in env
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('fastdds_loopback.xml')
-    env = bringup.make_env(False, 9, tmp_path, base)
+    env = launcher.make_env(False, 9, tmp_path, base)
     assert (env['ROS_DOMAIN_ID'], env['ROS_LOCALHOST_ONLY']) == ('9', '1')
     assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env
     assert env['ROS_LOG_DIR'] == str(tmp_path)

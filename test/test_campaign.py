@@ -8,7 +8,7 @@ metrics.json must show the IMC removing at least 90 % of PID's median pre-rollin
 
 import json
 
-from friction_drive_axis import processes
+from friction_drive_axis.cli import processes
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]

@@ -4,12 +4,12 @@ import io
 import json
 from pathlib import Path
 
-from friction_drive_axis.bag.simulated import write_simulated_bag
 from friction_drive_axis.cli import analyze_bag
-from friction_drive_axis.core.params_file import load_params_file
-from friction_drive_axis.core.plans import make_plan
+from friction_drive_axis.core.config.params_file import load_params_file
+from friction_drive_axis.core.steps.plans import make_plan
 from mcap.writer import Writer
 import pytest
+from simulated_bag import write_simulated_bag
 
 CONFIG = load_params_file(Path(__file__).resolve().parent.parent / 'config' / 'axis_sim.yaml')
 PNG = b'\x89PNG\r\n\x1a\n'

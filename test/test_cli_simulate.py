@@ -3,10 +3,10 @@
 import json
 
 from friction_drive_axis.cli import design_report, simulate
-from friction_drive_axis.core.params_file import load_params_file, with_overrides
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.simulation import SIGNALS, simulate as run
-from friction_drive_axis.core.study import with_controller
+from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
+from friction_drive_axis.core.simulation.closed_loop import SIGNALS, simulate as run
+from friction_drive_axis.core.simulation.study import with_controller
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from friction_drive_axis.share import config_path
 import numpy as np
 import pytest

@@ -8,7 +8,7 @@ import subprocess
 import sys
 import textwrap
 
-from friction_drive_axis.processes import find_executable
+from friction_drive_axis.cli.processes import find_executable
 import pytest
 
 PACKAGE = 'friction_drive_axis'
@@ -86,7 +86,7 @@ def test_installed_package_finds_its_share_through_ament_index(colcon_install):
         print(friction_drive_axis.__file__)
         print(share.share_dir())
         print(share.loopback_profile_path())
-        from friction_drive_axis.processes import find_executable
+        from friction_drive_axis.cli.processes import find_executable
         print(find_executable('driver'))  # what bringup starts: the installed sibling
     """)
     env = dict(os.environ, PYTHONPATH=str(site_packages), AMENT_PREFIX_PATH=str(colcon_install))

@@ -2,7 +2,7 @@
 
 import math
 
-from friction_drive_axis.core.actuator import ForceDac
+from friction_drive_axis.core.plant.actuator import ForceDac
 import pytest
 
 

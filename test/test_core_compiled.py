@@ -15,11 +15,11 @@ import shutil
 import subprocess
 import sys
 
-from friction_drive_axis.core.params_file import load_params_file, with_overrides
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.schema import to_flat
-from friction_drive_axis.core.simulation import SIGNALS, simulate
-from friction_drive_axis.core.tuning import tuned_pid
+from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
+from friction_drive_axis.core.config.schema import to_flat
+from friction_drive_axis.core.control.tuning import tuned_pid
+from friction_drive_axis.core.simulation.closed_loop import SIGNALS, simulate
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 import numpy as np
 import pytest
 
@@ -41,8 +41,8 @@ CASES = {
 RUN_CASES = """
 import sys
 import numpy as np
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.simulation import simulate
+from friction_drive_axis.core.simulation.closed_loop import simulate
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 sys.path.insert(0, sys.argv[1])
 from test_core_compiled import case_config, CASES, compiled_modules, PLAN
 not_compiled = [m.__name__ for m in compiled_modules() if not m.__file__.endswith('.so')]
@@ -65,7 +65,7 @@ def compiled_modules():
     names = next(ast.literal_eval(node.value) for node in tree.body
                  if isinstance(node, ast.Assign) and any(
                      getattr(t, 'id', None) == 'COMPILED_MODULES' for t in node.targets))
-    return [importlib.import_module(f'friction_drive_axis.core.{m}') for m in names]
+    return [importlib.import_module(f'friction_drive_axis.{m}') for m in names]
 
 
 @pytest.fixture(scope='module')

@@ -2,14 +2,18 @@
 
 from pathlib import Path
 
-from friction_drive_axis.core.config import (AxisConfig, check_controller, check_driver,
-                                             ControllerConfig, DriverConfig, EncoderConfig,
-                                             ImcConfig, LoadConfig, MetricsConfig, PidConfig,
-                                             PlantConfig, SequencerConfig, SharedConfig)
-from friction_drive_axis.core.errors import ConfigurationError
-from friction_drive_axis.core.params_file import (dump_params_file, load_params_file,
-                                                  node_parameters, parse_params, with_overrides)
-from friction_drive_axis.core.schema import from_flat, leaves, to_flat
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.controller import (check_controller, ControllerConfig,
+                                                        ImcConfig, PidConfig)
+from friction_drive_axis.core.config.driver import check_driver, DriverConfig
+from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
+                                                         node_parameters, parse_params,
+                                                         with_overrides)
+from friction_drive_axis.core.config.plant import LoadConfig, PlantConfig
+from friction_drive_axis.core.config.schema import from_flat, leaves, to_flat
+from friction_drive_axis.core.config.sequencer import MetricsConfig, SequencerConfig
+from friction_drive_axis.core.config.shared import EncoderConfig, SharedConfig
+from friction_drive_axis.errors import ConfigurationError
 import pytest
 import yaml
 

@@ -3,7 +3,7 @@
 import math
 
 from friction_drive_axis.core import design
-from friction_drive_axis.core.config import AxisConfig
+from friction_drive_axis.core.config.axis import AxisConfig
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -66,7 +66,7 @@ def test_report_uses_the_configured_axis():
 
 
 def test_dac_increment_row_is_one_code_of_the_bipolar_dac():
-    from friction_drive_axis.core.actuator import ForceDac
+    from friction_drive_axis.core.plant.actuator import ForceDac
     config = AxisConfig()
     shared = config.shared
     rows = {r.name: r for r in design.design_report(config)}

@@ -1,6 +1,6 @@
 """Encoder noise and quantisation."""
 
-from friction_drive_axis.core.encoder import Encoder
+from friction_drive_axis.core.plant.encoder import Encoder
 import numpy as np
 
 

@@ -1,6 +1,6 @@
 """Per-sample second-order sections against scipy's sosfilt."""
 
-from friction_drive_axis.core.filters import butterworth_lowpass, SosFilter
+from friction_drive_axis.core.control.filters import butterworth_lowpass, SosFilter
 import numpy as np
 import pytest
 from scipy.signal import butter, sosfilt

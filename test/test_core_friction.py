@@ -2,8 +2,8 @@
 
 import math
 
-from friction_drive_axis.core.config import FrictionConfig
-from friction_drive_axis.core.friction import DahlFriction, make_friction, NoFriction
+from friction_drive_axis.core.config.plant import FrictionConfig
+from friction_drive_axis.core.plant.friction import DahlFriction, make_friction, NoFriction
 import numpy as np
 import pytest
 

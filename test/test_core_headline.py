@@ -8,10 +8,10 @@ it and resolves every step inside the encoder's noise band; a 2 nm step is below
 
 from pathlib import Path
 
-from friction_drive_axis.core.params_file import load_params_file, with_overrides
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.simulation import simulate
-from friction_drive_axis.core.study import delay_removed_fraction, run_case
+from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
+from friction_drive_axis.core.simulation.closed_loop import simulate
+from friction_drive_axis.core.simulation.study import delay_removed_fraction, run_case
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 import numpy as np
 import pytest
 

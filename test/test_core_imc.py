@@ -1,7 +1,7 @@
 """The IMC compensator: exact modelling error on the rigid plant, sign, warm-up, delay, clamp."""
 
-from friction_drive_axis.core.config import ImcConfig
-from friction_drive_axis.core.imc import ImcCompensator
+from friction_drive_axis.core.config.controller import ImcConfig
+from friction_drive_axis.core.control.imc import ImcCompensator
 import numpy as np
 import pytest
 

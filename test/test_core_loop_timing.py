@@ -2,7 +2,7 @@
 
 import math
 
-from friction_drive_axis.core.loop_timing import CommandLatency, Histogram, LoopTiming
+from friction_drive_axis.nodes.driver.loop_timing import CommandLatency, Histogram, LoopTiming
 import numpy as np
 import pytest
 

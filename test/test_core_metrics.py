@@ -2,9 +2,9 @@
 
 import math
 
-from friction_drive_axis.core.config import MetricsConfig
-from friction_drive_axis.core.metrics import analyse_steps, centred_average, StepWindow, \
-    summarize, windows_from_steps
+from friction_drive_axis.core.config.sequencer import MetricsConfig
+from friction_drive_axis.core.steps.metrics import (analyze_steps, centred_average, StepWindow,
+                                                    summarize, windows_from_steps)
 import numpy as np
 import pytest
 
@@ -26,7 +26,7 @@ def test_against_python_control_step_info(zeta, wn):
     size, t0, pre = 25e-9, 0.1, 0.05
     tt = np.concatenate([np.arange(0.0, t0, DT), t0 + t])
     yy = np.concatenate([np.zeros(len(np.arange(0.0, t0, DT))), size * y])
-    m = analyse_steps(tt, yy, [StepWindow(t0, size, size, t0 + 1.0)], RAW, 0.0)[0]
+    m = analyze_steps(tt, yy, [StepWindow(t0, size, size, t0 + 1.0)], RAW, 0.0)[0]
     ref = pytest.importorskip('control').step_info(sys, T=t, SettlingTimeThreshold=0.1,
                                                    RiseTimeLimits=(0.1, 0.9))
     # first-sample crossings are quantised to dt; python-control uses the same first-sample rule
@@ -62,14 +62,14 @@ def noisy_staircase(sizes, sigma, dwell=0.5, seed=0, tau=0.01):
 def test_resolved_criterion_can_fail():
     sigma = 2.67e-9
     t, y, w = noisy_staircase([25e-9, -25e-9, 25e-9], sigma)
-    assert all(m.resolved for m in analyse_steps(t, y, w, MetricsConfig(), sigma))
+    assert all(m.resolved for m in analyze_steps(t, y, w, MetricsConfig(), sigma))
     t, y, w = noisy_staircase([2e-9, 2e-9, -2e-9], sigma)
-    assert not any(m.resolved for m in analyse_steps(t, y, w, MetricsConfig(), sigma))
+    assert not any(m.resolved for m in analyze_steps(t, y, w, MetricsConfig(), sigma))
 
 
 def test_direction_reversal_flags_and_summary():
     t, y, w = noisy_staircase([25e-9, 25e-9, -25e-9], 1e-9)
-    ms = analyse_steps(t, y, w, MetricsConfig(), 1e-9)
+    ms = analyze_steps(t, y, w, MetricsConfig(), 1e-9)
     assert [m.direction for m in ms] == [1, 1, -1]
     assert [m.first_after_reversal for m in ms] == [False, False, True]
     assert [m.index for m in ms] == [0, 1, 2]
@@ -83,8 +83,8 @@ def test_smoothing_removes_the_noise_bias_of_t50_on_a_slow_response():
     sigma, tau = 2.67e-9, 0.3
     t, y, w = noisy_staircase([25e-9], sigma, dwell=1.5, tau=tau, seed=4)
     true_t50 = tau * math.log(2.0)
-    smooth = analyse_steps(t, y, w, MetricsConfig(), sigma)[0].t50_s
-    raw = analyse_steps(t, y, w, MetricsConfig(transient_smoothing_s=0.0), sigma)[0].t50_s
+    smooth = analyze_steps(t, y, w, MetricsConfig(), sigma)[0].t50_s
+    raw = analyze_steps(t, y, w, MetricsConfig(transient_smoothing_s=0.0), sigma)[0].t50_s
     assert raw < true_t50 - 0.08  # the raw rule fires ~100 ms early on noise
     assert abs(smooth - true_t50) < 0.6 * abs(raw - true_t50)
 
@@ -92,8 +92,8 @@ def test_smoothing_removes_the_noise_bias_of_t50_on_a_slow_response():
 def test_delay_against_a_nominal_run_and_centred_average():
     t, y, w = noisy_staircase([25e-9, -25e-9], 0.5e-9, tau=0.05)
     tn, yn, wn = noisy_staircase([25e-9, -25e-9], 0.5e-9, tau=0.005)
-    nominal = analyse_steps(tn, yn, wn, MetricsConfig(), 0.5e-9)
-    ms = analyse_steps(t, y, w, MetricsConfig(), 0.5e-9, nominal)
+    nominal = analyze_steps(tn, yn, wn, MetricsConfig(), 0.5e-9)
+    ms = analyze_steps(t, y, w, MetricsConfig(), 0.5e-9, nominal)
     for m, n in zip(ms, nominal):
         assert m.delay_s == m.t50_s - n.t50_s
         assert m.delay_s == pytest.approx((0.05 - 0.005) * math.log(2.0), abs=0.005)

@@ -1,7 +1,7 @@
 """The PID: terms as specified, anti-windup strategies, bumpless reset, dt handed in."""
 
-from friction_drive_axis.core.config import PidConfig
-from friction_drive_axis.core.pid import Pid
+from friction_drive_axis.core.config.controller import PidConfig
+from friction_drive_axis.core.control.pid import Pid
 import pytest
 
 DT = 5e-4

@@ -2,11 +2,12 @@
 
 import math
 
-from friction_drive_axis.core.config import ProfileConfig, SequencerConfig
-from friction_drive_axis.core.errors import CommandRejectedError
-from friction_drive_axis.core.plans import make_plan, plan_from_config, step_sizes
-from friction_drive_axis.core.profiles import ReferenceProfile
-from friction_drive_axis.core.setpoints import SetpointSchedule
+from friction_drive_axis.core.config.controller import ProfileConfig
+from friction_drive_axis.core.config.sequencer import SequencerConfig
+from friction_drive_axis.core.control.reference import ReferenceProfile
+from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.core.steps.plans import make_plan, plan_from_config, step_sizes
+from friction_drive_axis.errors import CommandRejectedError
 import pytest
 
 

@@ -3,12 +3,14 @@
 import functools
 import math
 
-from friction_drive_axis.core.config import AxisConfig, PlantConfig, SharedConfig
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.plant import FrictionDrivePlant, plant_matrices
-from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.core.simulation import simulate
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import with_overrides
+from friction_drive_axis.core.config.plant import PlantConfig
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.model import FrictionDrivePlant, plant_matrices
+from friction_drive_axis.core.simulation.closed_loop import simulate
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp

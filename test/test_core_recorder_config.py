@@ -1,10 +1,10 @@
 """The recorder's configuration section and the string-array leaf type it brought."""
 
 from friction_drive_axis import interface
-from friction_drive_axis.core.errors import ConfigurationError
-from friction_drive_axis.core.params_file import parse_params
-from friction_drive_axis.core.recorder_config import DEFAULT_TOPICS, RecorderConfig
-from friction_drive_axis.core.schema import from_flat, leaves, StrTuple, to_flat
+from friction_drive_axis.core.config.params_file import parse_params
+from friction_drive_axis.core.config.recorder import DEFAULT_TOPICS, RecorderConfig
+from friction_drive_axis.core.config.schema import from_flat, leaves, StrTuple, to_flat
+from friction_drive_axis.errors import ConfigurationError
 from friction_drive_axis.nodes.parameters import descriptor
 import pytest
 from rcl_interfaces.msg import ParameterType

@@ -4,20 +4,21 @@ import copy
 from dataclasses import fields
 import math
 
-from friction_drive_axis.core.config import AxisConfig
-from friction_drive_axis.core.errors import CommandRejectedError
-from friction_drive_axis.core.metrics import analyse_steps, StepMetrics
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.sample_buffer import SampleBuffer
-from friction_drive_axis.core.sequencing import JobFinished, SetpointCommand, StepSequencer
-from friction_drive_axis.core.servo import AxisController
-from friction_drive_axis.core.setpoints import SetpointSchedule
-from friction_drive_axis.core.step_report import (format_length, format_step_reply,
-                                                  parse_step_event, step_event_values,
-                                                  StepReport, windows_of)
-from friction_drive_axis.core.timebase import ns_to_s
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import with_overrides
+from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics
+from friction_drive_axis.core.steps.report import (format_length, format_step_reply,
+                                                   parse_step_event, step_event_values, StepReport,
+                                                   windows_of)
+from friction_drive_axis.errors import CommandRejectedError
 from friction_drive_axis.interface import STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS
+from friction_drive_axis.nodes.sequencer.jobs import JobFinished, SetpointCommand
+from friction_drive_axis.nodes.sequencer.samples import SampleBuffer
+from friction_drive_axis.nodes.sequencer.sequencer import StepSequencer
+from friction_drive_axis.timebase import ns_to_s
 import numpy as np
 import pytest
 
@@ -96,7 +97,7 @@ def same_metrics(a: StepMetrics, b: StepMetrics) -> bool:
 
 def full_analysis(axis: Axis, reports):
     t = ns_to_s(np.asarray(axis.t_ns, dtype=np.int64))
-    return analyse_steps(t, np.asarray(axis.y), windows_of(reports), axis.cfg.sequencer.metrics,
+    return analyze_steps(t, np.asarray(axis.y), windows_of(reports), axis.cfg.sequencer.metrics,
                          axis.cfg.shared.encoder.effective[0])
 
 

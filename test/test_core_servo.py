@@ -1,10 +1,12 @@
 """The axis controller: bumpless hand-overs, resets and live reconfiguration on the plant."""
 
-from friction_drive_axis.core.config import AxisConfig, ControllerConfig
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.core.servo import AxisController, STATE_FIELDS
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.controller import ControllerConfig
+from friction_drive_axis.core.config.params_file import with_overrides
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS as STATE_FIELDS
 import numpy as np
 import pytest
 

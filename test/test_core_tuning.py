@@ -2,8 +2,8 @@
 
 import math
 
-from friction_drive_axis.core.config import PidConfig
-from friction_drive_axis.core.tuning import loop_margins, TUNED_PID, tuned_pid
+from friction_drive_axis.core.config.controller import PidConfig
+from friction_drive_axis.core.control.tuning import loop_margins, TUNED_PID, tuned_pid
 import pytest
 
 

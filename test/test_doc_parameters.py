@@ -3,8 +3,8 @@
 from pathlib import Path
 
 from friction_drive_axis.cli.parameter_tables import render
-from friction_drive_axis.core.config import ControllerConfig
-from friction_drive_axis.core.schema import leaves, markdown_table
+from friction_drive_axis.core.config.controller import ControllerConfig
+from friction_drive_axis.core.config.schema import leaves, markdown_table
 
 DOC = Path(__file__).resolve().parent.parent / 'doc' / 'parameters.md'
 

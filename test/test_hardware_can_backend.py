@@ -6,17 +6,18 @@ import time
 from backend_contract import assert_follows_the_plant
 import can
 from can_helpers import can_driver, closed_loop, fresh_channel
-from friction_drive_axis.core.config import AxisConfig, DriverConfig, SharedConfig
-from friction_drive_axis.core.errors import BackendError, BackendTimeoutError, \
-    ConfigurationError
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.core.plans import make_plan
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.core.simulation import simulate
-from friction_drive_axis.hardware import make_backend
-from friction_drive_axis.hardware.can_backend import CanBackend
-from friction_drive_axis.hardware.can_sim_device import SimulatedCanDevice
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.params_file import with_overrides
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.core.simulation.closed_loop import simulate
+from friction_drive_axis.core.steps.plans import make_plan
+from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
+from friction_drive_axis.hardware.can.backend import CanBackend
+from friction_drive_axis.hardware.can.sim_device import SimulatedCanDevice
+from friction_drive_axis.hardware.registry import make_backend
 from friction_drive_axis.hardware.sim_backend import SimBackend
 import pytest
 
@@ -37,7 +38,7 @@ def test_registry_builds_the_can_backend():
 
 @pytest.mark.parametrize('encoder', ['16nm', '1nm'])
 def test_closed_loop_over_can_equals_simulate_and_the_sim_backend_bit_for_bit(encoder):
-    """The lockstep order of core.simulation, with each backend in place of the plant."""
+    """The lockstep order of core.simulation.closed_loop, with each backend as the plant."""
     config = with_overrides(axis_config(), {'shared.encoder.preset': encoder})
     plan = make_plan([25e-9, 25e-9, -50e-9], dwell_s=0.08, start_s=0.02)
     reference = simulate(config, plan)

@@ -1,15 +1,14 @@
 """The axis I/O codec on literal bytes: layout, checksum, scaling, range checks, other DBCs."""
 
-from friction_drive_axis.core.actuator import ForceDac
-from friction_drive_axis.core.can_config import CanConfig, check_can
-from friction_drive_axis.core.config import SharedConfig
-from friction_drive_axis.core.encoder import Encoder
-from friction_drive_axis.core.errors import BackendError, ConfigurationError
-from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.hardware.axis_io_codec import AxisIoCodec, Command, FrameError
-from friction_drive_axis.hardware.axis_io_dbc import load_database
-from friction_drive_axis.hardware.axis_io_layout import frame_bits_worst_case, \
-    frame_layout_markdown
+from friction_drive_axis.core.config.can import CanConfig, check_can
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.actuator import ForceDac
+from friction_drive_axis.core.plant.encoder import Encoder
+from friction_drive_axis.errors import BackendError, ConfigurationError
+from friction_drive_axis.hardware.can.codec import AxisIoCodec, Command, FrameError
+from friction_drive_axis.hardware.can.dbc import load_database
+from friction_drive_axis.hardware.can.layout import frame_bits_worst_case, frame_layout_markdown
 from friction_drive_axis.hardware.can_crc import crc8_sae_j1850
 import pytest
 

@@ -2,7 +2,7 @@
 
 from backend_contract import BackendContract, contract_configs
 from can_helpers import can_flat
-from friction_drive_axis.hardware.can_backend import CanBackend
+from friction_drive_axis.hardware.can.backend import CanBackend
 
 
 class TestCanBackendContract(BackendContract):

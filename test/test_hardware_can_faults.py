@@ -3,13 +3,13 @@
 import time
 
 import can
+from can_fault_bus import FaultInjectingBus
 from can_helpers import can_driver
-from friction_drive_axis.core.config import SharedConfig
-from friction_drive_axis.core.errors import BackendError, BackendTimeoutError
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.hardware.can_backend import CanBackend
-from friction_drive_axis.hardware.can_fault_bus import FaultInjectingBus
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.errors import BackendError, BackendTimeoutError
+from friction_drive_axis.hardware.can.backend import CanBackend
 import pytest
 
 STALE = 3

@@ -1,11 +1,12 @@
 """The simulated backend: the backend contract, plus what only the simulation can show."""
 
 from backend_contract import assert_follows_the_plant, BackendContract, contract_configs
-from friction_drive_axis.core.config import DriverConfig, SharedConfig
-from friction_drive_axis.core.errors import ConfigurationError
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.schema import from_flat
-from friction_drive_axis.hardware import make_backend
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.schema import from_flat
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.errors import ConfigurationError
+from friction_drive_axis.hardware.registry import make_backend
 from friction_drive_axis.hardware.sim_backend import SimBackend
 import pytest
 

@@ -4,12 +4,11 @@ import random
 import struct
 
 from builtin_interfaces.msg import Time
-from friction_drive_axis import joint_state_cdr as cdr
-from friction_drive_axis.bag.schemas import MessageDefinitions
-from friction_drive_axis.core.errors import CommandRejectedError
+from friction_drive_axis import cdr
+from friction_drive_axis.bag.message_definitions import MessageDefinitions
+from friction_drive_axis.cdr import decode_joint_state, encode_joint_state, JointStateDecoder
+from friction_drive_axis.errors import CommandRejectedError
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
-from friction_drive_axis.joint_state_cdr import (decode_joint_state, encode_joint_state,
-                                                 JointStateDecoder)
 from mcap_ros2._dynamic import generate_dynamic
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message

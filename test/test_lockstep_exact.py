@@ -8,7 +8,7 @@ joint_states, joint_command and controller_state sample of the plan's duration i
 the offline simulation with ``np.array_equal``: any difference in the last bit fails.
 """
 
-from friction_drive_axis.core.plans import make_plan, step_sizes
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
 import node_helpers as nh
 import numpy as np

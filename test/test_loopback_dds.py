@@ -4,7 +4,7 @@ from pathlib import Path
 import socket
 import sys
 
-from friction_drive_axis import processes
+import process_inspection
 import pytest
 from std_srvs.srv import Trigger
 
@@ -12,11 +12,11 @@ FIXTURE_NODE = [sys.executable, str(Path(__file__).with_name('fixture_service_no
 
 
 def test_decode_proc_net_addresses():
-    assert processes.decode_proc_net_address('0100007F:1CEB') == ('127.0.0.1', 7403)
-    assert processes.decode_proc_net_address('00000000:0035') == ('0.0.0.0', 53)
-    assert processes.decode_proc_net_address(
+    assert process_inspection.decode_proc_net_address('0100007F:1CEB') == ('127.0.0.1', 7403)
+    assert process_inspection.decode_proc_net_address('00000000:0035') == ('0.0.0.0', 53)
+    assert process_inspection.decode_proc_net_address(
         '00000000000000000000000001000000:1F90') == ('::1', 8080)
-    assert processes.decode_proc_net_address(
+    assert process_inspection.decode_proc_net_address(
         '00000000000000000000000000000000:0000') == ('::', 0)
 
 
@@ -29,10 +29,10 @@ def test_check_flags_a_socket_on_all_interfaces(family, address):
         loopback.bind(('127.0.0.1', 0))
         port = wildcard.getsockname()[1]
         loopback_port = loopback.getsockname()[1]
-        found = processes.udp_sockets()
+        found = process_inspection.udp_sockets()
         assert (address, port) in found
         assert ('127.0.0.1', loopback_port) in found
-        flagged = processes.off_loopback(found)
+        flagged = process_inspection.off_loopback(found)
         assert (address, port) in flagged
         assert ('127.0.0.1', loopback_port) not in flagged
 
@@ -44,9 +44,9 @@ def test_node_process_uses_loopback_only(ros_graph):
     # Discovered and answering: the node has opened its DDS transports by now.
     client.wait_for_service(Trigger, '/fixture/report')
     assert client.call_service(Trigger, '/fixture/report', Trigger.Request()).success
-    sockets = processes.udp_sockets(proc.pid)
+    sockets = process_inspection.udp_sockets(proc.pid)
     assert sockets, f'no UDP socket found for PID {proc.pid}'
-    assert processes.off_loopback(sockets) == [], sockets
+    assert process_inspection.off_loopback(sockets) == [], sockets
     # The in-test client runs on the same profile (set by conftest.py).
-    own = processes.udp_sockets()
-    assert own and processes.off_loopback(own) == [], own
+    own = process_inspection.udp_sockets()
+    assert own and process_inspection.off_loopback(own) == [], own

@@ -10,11 +10,11 @@ whole run equals an offline loop with the same changes applied before one tick e
 
 import math
 
-from friction_drive_axis.core.plans import make_plan, step_sizes
-from friction_drive_axis.core.plant import FrictionDrivePlant
-from friction_drive_axis.core.simulation import simulate
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.core.simulation.closed_loop import simulate
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
-from friction_drive_axis.nodes.control_loop import ControlLoop
+from friction_drive_axis.nodes.controller.control_loop import ControlLoop
 import node_helpers as nh
 import numpy as np
 import pytest

@@ -8,11 +8,10 @@ ROS graph); the second runs the ``driver`` executable and calls its services as
 
 import math
 
-from friction_drive_axis.core.errors import BackendError, BackendStateError, \
-    BackendTimeoutError
-from friction_drive_axis.core.plant import FrictionDrivePlant
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
 from friction_drive_axis.hardware.sim_backend import SimBackend
-from friction_drive_axis.nodes.servo_loop import REPUBLISH_S, ServoLoop
+from friction_drive_axis.nodes.driver.servo_loop import REPUBLISH_S, ServoLoop
 import node_helpers as nh
 import pytest
 from sensor_msgs.msg import JointState

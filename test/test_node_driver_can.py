@@ -8,8 +8,8 @@ and so the ``sim`` backend run of ``test_lockstep_exact.py``, to the last bit. F
 encoder noise on, fixed seed, set-points published the sequencer's way before the driver starts.
 """
 
-from friction_drive_axis.core.params_file import load_params_file, with_overrides
-from friction_drive_axis.core.plans import make_plan, step_sizes
+from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.share import config_path
 import node_helpers as nh

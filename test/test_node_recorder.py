@@ -6,20 +6,20 @@ import time
 import warnings
 
 from diagnostic_msgs.msg import DiagnosticArray
+from friction_drive_axis.analysis.recorded import load_run
+from friction_drive_axis.analysis.steps import COMPARED_FIELDS
+from friction_drive_axis.bag.metadata_yaml import parse_offered_qos_profiles
 from friction_drive_axis.bag.reader import BagReader
-from friction_drive_axis.bag.recorded import load_run
-from friction_drive_axis.bag.rosbag2_yaml import parse_offered_qos_profiles
 from friction_drive_axis.bag.run_config import NODE_PARAMETERS_RECORD, read_node_parameters
-from friction_drive_axis.bag.steps import COMPARED_FIELDS
 from friction_drive_axis.cli import analyze_bag
 from friction_drive_axis.cli.common import jsonable
-from friction_drive_axis.core.params_file import (dump_params_file, load_params_file,
-                                                  with_overrides)
-from friction_drive_axis.core.step_report import parse_step_event
+from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
+                                                         with_overrides)
+from friction_drive_axis.core.steps.report import parse_step_event
 from friction_drive_axis.share import config_path
 import pytest
-from recorder_helpers import (NAMESPACE, RECORDER, recorder_params, recorder_status,
-                              spawn_fixture, subscribe_diagnostics, wait_for_output)
+from recorder_helpers import (NAMESPACE, RECORDER, recorder_params, recorder_status, spawn_fixture,
+                              subscribe_diagnostics, wait_for_output)
 from rosbags.highlevel import AnyReader
 from std_srvs.srv import Trigger
 import yaml

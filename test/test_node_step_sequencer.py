@@ -9,9 +9,9 @@ import math
 import re
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from friction_drive_axis.core.params_file import dump_params_file, load_params_file
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.core.step_report import parse_step_event
+from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
+                                                         with_overrides)
+from friction_drive_axis.core.steps.report import parse_step_event
 from friction_drive_axis.nodes.messages import diagnostic_values, stamp_to_ns
 from friction_drive_axis.nodes.qos import SETPOINT_QOS
 from friction_drive_axis.share import config_path

@@ -6,7 +6,7 @@ import re
 import signal
 import sys
 
-from friction_drive_axis import processes
+import process_inspection
 import pytest
 from rcl_interfaces.msg import SetParametersResult
 from ros_harness import lease_domain_id, RosGraph, write_params_file
@@ -85,7 +85,7 @@ def _leaked(owned: set) -> list:
 
     A concurrent run may have reopened a machine-wide port number meanwhile: it holds the lock.
     """
-    locks = processes.shm_locks()
+    locks = process_inspection.shm_locks()
     return sorted(path for path in owned if path.exists() and not locks.get(path))
 
 
@@ -93,7 +93,7 @@ def test_teardown_leaves_no_process_and_no_shm_file(tmp_path):
     with RosGraph(tmp_path) as graph:
         proc = graph.spawn(FIXTURE_NODE)
         graph.client().wait_for_service(Trigger, '/fixture/report')
-        owned = processes.shm_owned(proc.pid)
+        owned = process_inspection.shm_owned(proc.pid)
         assert any(path.name.startswith('fastrtps_port') for path in owned), owned
     assert proc.returncode == 0, graph.output(proc)
     assert not _alive(proc.pid)
@@ -104,7 +104,7 @@ def test_sigkill_after_grace_and_shm_clean(tmp_path):
     with RosGraph(tmp_path, grace_s=1.0) as graph:
         proc = graph.spawn(FIXTURE_NODE + ['--ignore-sigint'])
         graph.client().wait_for_service(Trigger, '/fixture/report')
-        owned = processes.shm_owned(proc.pid)
+        owned = process_inspection.shm_owned(proc.pid)
         data = {path for path in owned if re.fullmatch('fastrtps_[0-9a-f]{16}', path.name)}
         assert data, owned
         assert graph.stop(proc) == -signal.SIGKILL
@@ -113,6 +113,6 @@ def test_sigkill_after_grace_and_shm_clean(tmp_path):
         assert _leaked(owned) == sorted(owned)
     assert _leaked(owned) == []
     # Ports of the domain that lost their lock file when the client closed are gone too.
-    ports = {f'fastrtps_port{port}' for port in processes.domain_ports(graph.domain_id)}
-    assert sorted(path.name for path in processes.SHM_DIR.glob('fastrtps_port*')
-                  if path.name in ports and path not in processes.shm_locks()) == []
+    ports = {f'fastrtps_port{port}' for port in process_inspection.domain_ports(graph.domain_id)}
+    assert sorted(path.name for path in process_inspection.SHM_DIR.glob('fastrtps_port*')
+                  if path.name in ports and path not in process_inspection.shm_locks()) == []

@@ -4,7 +4,7 @@ Read a rosbag2 MCAP bag without ROS: a ``.mcap`` file or a bag folder (``metadat
 Records are read sequentially, in file order, so a file whose writer was killed (no summary, no
 footer, a last record cut short) is read up to its last complete chunk with a warning; nothing
 needs the summary. An empty file, a file without MCAP magic, or an MCAP file of another profile
-raises :class:`~friction_drive_axis.core.errors.BagError` with one sentence.
+raises :class:`~friction_drive_axis.errors.BagError` with one sentence.
 
 Records are parsed with the ``mcap`` package; inside chunks the hot Message records are sliced
 with ``struct`` (2-5x faster than building a record object per message). Payloads are decoded on
@@ -20,8 +20,8 @@ from typing import Any, BinaryIO, Callable, Dict, Iterator, List, Optional, Sequ
 import warnings
 import zlib
 
-from friction_drive_axis.core.errors import BagError
-from friction_drive_axis.joint_state_cdr import JOINT_STATE, JointStateDecoder
+from friction_drive_axis.cdr import JOINT_STATE, JointStateDecoder
+from friction_drive_axis.errors import BagError
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Header, Metadata, Schema

@@ -1,5 +1,5 @@
 """
-The run's configuration inside a bag, so that a bag alone can be analysed and re-simulated.
+The run's configuration inside a bag, so that a bag alone can be analyzed and re-simulated.
 
 The recorder writes three kinds of MCAP Metadata records (repeated in every split file):
 
@@ -8,7 +8,7 @@ The recorder writes three kinds of MCAP Metadata records (repeated in every spli
   parameter the node had when the recorder first saw it, as parameters-file YAML
   (``{<node>: {ros__parameters: {...}}}``);
 * :data:`CONFIG_RECORD` ``{'params_yaml', 'sources'}``: the effective configuration as a
-  parameters file that :func:`~friction_drive_axis.core.params_file.parse_params` loads: the
+  parameters file that :func:`~friction_drive_axis.core.config.params_file.parse_params` loads: the
   params file, overridden by the live parameters of the package's nodes. It is rewritten each
   time the parameters of another node arrive; the last one wins.
 
@@ -18,12 +18,12 @@ Everything is YAML text; floats round-trip exactly (PyYAML writes ``repr``).
 import copy
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from friction_drive_axis.core.config import AxisConfig
-from friction_drive_axis.core.errors import ConfigurationError
-from friction_drive_axis.core.params_file import (load_params_tree, NODE_SECTIONS, parse_params,
-                                                  SHARED_KEY, SHARED_PARAMETER_NAMES,
-                                                  to_params_tree)
-from friction_drive_axis.core.schema import leaves
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import (load_params_tree, NODE_SECTIONS,
+                                                         parse_params, SHARED_KEY,
+                                                         SHARED_PARAMETER_NAMES, to_params_tree)
+from friction_drive_axis.core.config.schema import leaves
+from friction_drive_axis.errors import ConfigurationError
 import yaml
 
 PARAMS_FILE_RECORD = 'friction_drive_axis/params_file'

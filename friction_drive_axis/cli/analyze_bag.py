@@ -9,7 +9,7 @@ Usage::
 BAG is a ``.mcap`` file or a rosbag2 bag folder (``metadata.yaml`` + ``.mcap`` files). The steps
 come from ``step_events`` (or, with ``--ignore-events`` or without events, from the set-point
 changes); their metrics are recomputed from the recorded ``joint_states`` with the core's
-``analyse_steps`` (the function ``simulate`` and the sequencer use) and the configuration stored
+``analyze_steps`` (the function ``simulate`` and the sequencer use) and the configuration stored
 in the bag; Delta-t against a frictionless re-simulation of each plan. Prints a table in nm and
 ms (or JSON with ``--json``). A truncated bag (killed recorder) is read up to its last complete
 chunk with a warning. Exit codes: 0 done, 2 unusable input (one sentence on stderr).
@@ -23,14 +23,14 @@ import time
 from typing import List, Optional
 import warnings
 
+from friction_drive_axis.analysis.recorded import load_run
+from friction_drive_axis.analysis.report import (format_summary, format_table, png_bytes,
+                                                 report_data, write_csv, write_html)
+from friction_drive_axis.analysis.steps import Analysis, analyze_run
+from friction_drive_axis.analysis.timing import loop_timing
 from friction_drive_axis.bag.reader import BagWarning
-from friction_drive_axis.bag.recorded import load_run
-from friction_drive_axis.bag.report import (format_summary, format_table, png_bytes,
-                                            report_data, write_csv, write_html)
-from friction_drive_axis.bag.steps import analyse_run, Analysis
-from friction_drive_axis.bag.timing import loop_timing
 from friction_drive_axis.cli.common import dump_json, EXIT_OK, fail
-from friction_drive_axis.core.errors import AxisError
+from friction_drive_axis.errors import AxisError
 
 PROG = 'analyze_bag'
 #: bags larger than this show reading progress on stderr [bytes]
@@ -79,7 +79,7 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def _analyse(path: str, args: argparse.Namespace) -> Analysis:
+def _analyze(path: str, args: argparse.Namespace) -> Analysis:
     bag = Path(path)
     size = sum(p.stat().st_size for p in bag.glob('*.mcap')) if bag.is_dir() else (
         bag.stat().st_size if bag.exists() else 0)
@@ -91,19 +91,19 @@ def _analyse(path: str, args: argparse.Namespace) -> Analysis:
         progress.end()
     for text in run.warnings:
         print(f'{PROG}: warning: {text}', file=sys.stderr)
-    return analyse_run(run, args.ignore_events, not args.no_nominal)
+    return analyze_run(run, args.ignore_events, not args.no_nominal)
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """Analyse a bag; return the exit code."""
+    """Analyze a bag; return the exit code."""
     args = build_parser().parse_args(argv)
     try:
-        analysis = _analyse(args.bag, args)
-        compare = _analyse(args.compare, args) if args.compare else None
+        analysis = _analyze(args.bag, args)
+        compare = _analyze(args.compare, args) if args.compare else None
         timing = loop_timing(analysis.run)
         images = {}
         if args.plots or args.html:
-            from friction_drive_axis.bag.figures import figures
+            from friction_drive_axis.analysis.figures import figures
             groups = None
             if compare is not None:
                 groups = [(f'{Path(a.run.path).name}: {c}', a, s)

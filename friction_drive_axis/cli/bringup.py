@@ -20,142 +20,17 @@ Each process's output also goes to ``DIR/<name>.log`` (``ROS_LOG_DIR`` is ``DIR`
 ``--log-dir`` a temporary directory is used and removed after a clean stop.
 
 ``--campaign`` runs the paper's step campaign through the nodes' services and reports it (see
-:mod:`friction_drive_axis.cli.campaign`): :func:`bring_up` takes a *job*, a function run in a
-worker thread once the processes are started; its return value is the exit code, and the
-processes are stopped when it returns.
+:mod:`friction_drive_axis.cli.campaign`). The processes are started and stopped by
+:mod:`friction_drive_axis.cli.launcher`.
 """
 
 import argparse
-from dataclasses import dataclass
-import os
-from pathlib import Path
-import shutil
-import signal
-import subprocess
 import sys
-import tempfile
-import threading
-from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
+from typing import List, Optional
 
-from friction_drive_axis import processes
-from friction_drive_axis.cli.common import (default_config_path, EXIT_FAILURE, EXIT_OK, fail)
-from friction_drive_axis.core.errors import AxisError
-from friction_drive_axis.core.params_file import load_params_file
+from friction_drive_axis.cli.campaign import run_campaign
+from friction_drive_axis.cli.launcher import bring_up, PROG
 from friction_drive_axis.interface import DEFAULT_NAMESPACE
-
-PROG = 'bringup'
-#: (label, executable) of the processes, in start order
-NODES = (('driver', 'driver'), ('controller', 'controller'), ('sequencer', 'step_sequencer'))
-RECORDER = ('recorder', 'recorder')
-#: how often output is copied and the children are checked [s]
-POLL_S = 0.05
-#: how long a job gets to return once stop is set [s]
-JOB_JOIN_S = 30.0
-
-Job = Callable[['ProcessGroup', threading.Event], int]
-
-
-@dataclass
-class Child:
-    """One started process, its output file and how much of it was printed."""
-
-    name: str
-    proc: subprocess.Popen
-    log_path: Path
-    offset: int = 0
-    partial: bytes = b''
-
-
-class ProcessGroup:
-    """
-    Processes started from one parameters file, their output prefixed, stopped together.
-
-    :param env: the environment of every process (see :func:`make_env`).
-    :param params_file: the ROS parameters file every process is given.
-    :param namespace: absolute namespace of the nodes, e.g. ``/axis``.
-    :param log_dir: where each process's output file goes.
-    :param out: where the prefixed output lines are printed.
-    :param grace_s: time between SIGINT and SIGKILL when stopping.
-    """
-
-    def __init__(self, env: Dict[str, str], params_file: Path, namespace: str, log_dir: Path,
-                 out: TextIO = sys.stdout, grace_s: float = 5.0) -> None:
-        self.env = env
-        self.params_file = params_file
-        self.namespace = namespace
-        self.log_dir = log_dir
-        self.out = out
-        self.grace_s = grace_s
-        self.children: List[Child] = []
-        self._width = max(len(name) for name, _ in NODES + (RECORDER, (PROG, '')))
-
-    def say(self, name: str, line: str) -> None:
-        """Print one line prefixed with ``[name]``."""
-        self.out.write(f'[{name}]'.ljust(self._width + 3) + line + '\n')
-        self.out.flush()
-
-    def start(self, name: str, executable: str, ros_args: Sequence[str] = ()) -> Child:
-        """Start one executable with the parameters file and the namespace."""
-        log_path = self.log_dir / f'{name}.log'
-        proc = processes.spawn(executable, self.env, params_file=self.params_file,
-                               namespace=self.namespace, ros_args=ros_args, log_path=log_path)
-        child = Child(name, proc, log_path)
-        self.children.append(child)
-        self.say(PROG, f'{name}: {executable} started, pid {proc.pid}, output {log_path}')
-        return child
-
-    def pump(self, final: bool = False) -> None:
-        """Print the output lines the children wrote since the last call."""
-        for child in self.children:
-            try:
-                with open(child.log_path, 'rb') as stream:
-                    stream.seek(child.offset)
-                    data = stream.read()
-            except FileNotFoundError:
-                continue
-            child.offset += len(data)
-            lines = (child.partial + data).split(b'\n')
-            child.partial = lines.pop()
-            if final and child.partial:
-                lines.append(child.partial)
-                child.partial = b''
-            for line in lines:
-                self.say(child.name, line.decode('utf-8', errors='replace').rstrip('\r'))
-
-    def first_exit(self) -> Optional[Tuple[str, int]]:
-        """Return ``(name, exit code)`` of a child that has exited, or None."""
-        for child in self.children:
-            code = child.proc.poll()
-            if code is not None:
-                return child.name, code
-        return None
-
-    def watch(self, stop: threading.Event, poll_s: float = POLL_S) -> Optional[Tuple[str, int]]:
-        """
-        Copy output until ``stop`` is set or a child exits.
-
-        :returns: ``(name, exit code)`` of the child that exited, None when stopped.
-        """
-        while not stop.wait(poll_s):
-            self.pump()
-            dead = self.first_exit()
-            if dead is not None:
-                self.pump(final=True)
-                return dead
-        return None
-
-    def stop(self) -> Dict[str, int]:
-        """Stop every child (SIGINT, SIGKILL after the grace period); return the exit codes."""
-        running = [c.name for c in self.children if c.proc.poll() is None]
-        if running:
-            self.say(PROG, f'stopping {", ".join(running)}')
-        codes = processes.stop([c.proc for c in self.children], self.grace_s)
-        self.pump(final=True)
-        result = {c.name: code for c, code in zip(self.children, codes)}
-        killed = [name for name, code in result.items() if code == -signal.SIGKILL]
-        self.say(PROG, 'exit codes: ' + ', '.join(f'{n} {c}' for n, c in result.items())
-                 + (f' ({", ".join(killed)} killed after {self.grace_s:g} s)' if killed else ''))
-        return result
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -178,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     c = p.add_argument_group('campaign', 'run the step campaign, record and report it')
     c.add_argument('--campaign', action='store_true',
                    help='PID then PID + IMC over every size and pattern, recorded to '
-                   'OUT/<timestamp>/campaign.mcap and analysed into report.html')
+                   'OUT/<timestamp>/campaign.mcap and analyzed into report.html')
     c.add_argument('--out', default='runs', help='folder of the campaign runs (default: runs)')
     c.add_argument('--sizes', default='25e-9,50e-9', help='step sizes [m] (default: 25e-9,50e-9)')
     c.add_argument('--patterns', default='updown,reverse',
@@ -189,119 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def make_env(localhost: bool, domain_id: Optional[int], log_dir: Path,
-             base: Optional[Dict[str, str]] = None) -> Dict[str, str]:
-    """
-    Return the environment of the processes.
-
-    :param localhost: apply the loopback-only profile (:func:`processes.ros_env`); otherwise the
-        environment's discovery settings are kept.
-    :param domain_id: ``ROS_DOMAIN_ID``; None keeps the environment's (default 0).
-    """
-    base = dict(os.environ if base is None else base)
-    if domain_id is None:
-        domain_id = int(base.get('ROS_DOMAIN_ID') or 0)
-    if localhost:
-        return processes.ros_env(domain_id, log_dir, base)
-    env = dict(base)
-    env.update({'ROS_DOMAIN_ID': str(domain_id), 'ROS_LOG_DIR': str(log_dir),
-                'PYTHONUNBUFFERED': '1'})
-    prefixes = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
-    if sys.prefix not in prefixes:
-        env['AMENT_PREFIX_PATH'] = os.pathsep.join([sys.prefix] + prefixes)
-    return env
-
-
-def node_list(args: argparse.Namespace) -> List[Tuple[str, str]]:
-    """Return the (label, executable) pairs to start."""
-    nodes = [n for n in NODES if not (args.no_sequencer and n[1] == 'step_sequencer')]
-    return nodes + ([RECORDER] if args.record else [])
-
-
-def bring_up(args: argparse.Namespace, job: Optional[Job] = None,
-             out: TextIO = sys.stdout) -> int:
-    """
-    Start the processes, then wait for a stop signal, a dead child, or ``job`` to return.
-
-    :param job: run in a worker thread with ``(group, stop)`` once all are started; its return
-        value is the exit code; it should return soon after ``stop`` is set.
-    :returns: 0 after Ctrl-C / SIGTERM, 1 when a child exited on its own, else the job's code;
-        2 for a usage error (nothing started).
-    """
-    try:
-        params = Path(args.params) if args.params else default_config_path()
-        load_params_file(params)  # a clear error now rather than three failing nodes
-    except (AxisError, OSError) as err:
-        return fail(PROG, f'cannot use the parameters file: {err}')
-    if not args.namespace.startswith('/'):
-        return fail(PROG, f'--namespace must be absolute (start with "/"), got '
-                    f'{args.namespace!r}')
-    domain_id = args.domain_id
-    if domain_id is None:
-        try:
-            domain_id = int(os.environ.get('ROS_DOMAIN_ID') or 0)
-        except ValueError:
-            return fail(PROG, f'ROS_DOMAIN_ID must be an integer, got '
-                        f'{os.environ["ROS_DOMAIN_ID"]!r}')
-    if not 0 <= domain_id <= 101:
-        source = '--domain-id' if args.domain_id is not None else 'ROS_DOMAIN_ID'
-        return fail(PROG, f'{source} must be in 0..101, got {domain_id}')
-    nodes = node_list(args)
-    for _, executable in nodes:
-        try:
-            processes.find_executable(executable)
-        except FileNotFoundError:
-            return fail(PROG, f'the {executable!r} executable is not installed (make venv)')
-    temporary = args.log_dir is None
-    log_dir = Path(tempfile.mkdtemp(prefix='bringup-') if temporary else args.log_dir)
-    log_dir.mkdir(parents=True, exist_ok=True)
-    env = make_env(args.localhost, domain_id, log_dir)
-
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    group = ProcessGroup(env, params, args.namespace, log_dir, out, args.grace)
-    group.say(PROG, f'{params} in {args.namespace}, ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}'
-              + (', loopback only' if args.localhost else ''))
-    code = EXIT_OK
-    try:
-        for name, executable in nodes:
-            group.start(name, executable)
-        result: List[int] = []
-        worker = None
-        if job is not None:
-            def run_job() -> None:
-                try:
-                    result.append(job(group, stop))
-                finally:
-                    stop.set()
-            worker = threading.Thread(target=run_job, name='job', daemon=True)
-            worker.start()
-        dead = group.watch(stop)
-        if dead is not None:
-            group.say(PROG, f'{dead[0]} exited with code {dead[1]}: stopping the others')
-            code = EXIT_FAILURE
-            stop.set()
-        if worker is not None:
-            worker.join(timeout=JOB_JOIN_S)
-            if dead is None:
-                code = result[0] if result else EXIT_FAILURE
-    finally:
-        group.stop()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    if temporary and code == EXIT_OK:
-        shutil.rmtree(log_dir, ignore_errors=True)
-    elif temporary:
-        group.say(PROG, f'output kept in {log_dir}')
-    return code
-
-
 def main(argv: Optional[List[str]] = None) -> int:
     """Run ``bringup``; see the module docstring."""
     args = build_parser().parse_args(argv)
     if args.campaign:
-        from friction_drive_axis.cli.campaign import run_campaign
         return run_campaign(args)
     return bring_up(args)
 

@@ -5,7 +5,7 @@ Driver (sim, lockstep), controller, step sequencer and recorder run as separate 
 campaign drives them through their services, as a user would with ``ros2 service call`` and
 ``ros2 param set``: steps of 25 nm and 50 nm, ``updown`` (like the paper's figs. 14/15) and
 ``reverse``, first with PID alone, then with PID + IMC (switched with the controller's
-``~/set_imc``). Everything goes to ``<out>/<timestamp>/campaign.mcap``; then the bag is analysed
+``~/set_imc``). Everything goes to ``<out>/<timestamp>/campaign.mcap``; then the bag is analyzed
 (the same code as ``analyze_bag``) into ``report.html``, the PNG figures and ``metrics.json``,
 and the terminal shows the delay the IMC removed per case.
 """
@@ -22,18 +22,19 @@ import time
 from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
-from friction_drive_axis.bag.figures import figures
-from friction_drive_axis.bag.recorded import load_run
-from friction_drive_axis.bag.report import png_bytes, report_data, write_html
-from friction_drive_axis.bag.steps import analyse_run, Analysis
-from friction_drive_axis.bag.timing import loop_timing
+from friction_drive_axis.analysis.figures import figures
+from friction_drive_axis.analysis.recorded import load_run
+from friction_drive_axis.analysis.report import png_bytes, report_data, write_html
+from friction_drive_axis.analysis.steps import Analysis, analyze_run
+from friction_drive_axis.analysis.timing import loop_timing
 from friction_drive_axis.cli.common import dump_json, EXIT_FAILURE, EXIT_OK, fail, load_config
-from friction_drive_axis.core.config import AxisConfig
-from friction_drive_axis.core.errors import AxisError
-from friction_drive_axis.core.metrics import summarize
-from friction_drive_axis.core.params_file import dump_params_file, with_overrides
-from friction_drive_axis.core.plans import step_sizes
-from friction_drive_axis.core.step_report import parse_step_event
+from friction_drive_axis.cli.launcher import bring_up, PROG
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import dump_params_file, with_overrides
+from friction_drive_axis.core.steps.metrics import summarize
+from friction_drive_axis.core.steps.plans import step_sizes
+from friction_drive_axis.core.steps.report import parse_step_event
+from friction_drive_axis.errors import AxisError
 from friction_drive_axis.interface import (CONTROLLER_NODE, DRIVER_NODE, RECORDER_NODE,
                                            SEQUENCER_NODE, STEP_EVENTS)
 from friction_drive_axis.nodes.graph_client import GraphClient
@@ -211,7 +212,7 @@ def case_table(analysis: Analysis, plan_runs: Dict[int, CampaignRun]) -> List[Di
     """
     Return per case (size, pattern) the median Delta-t of PID and of PID + IMC.
 
-    :param analysis: the analysed campaign bag.
+    :param analysis: the analyzed campaign bag.
     :param plan_runs: plan id -> the campaign run it was.
     """
     by_case: Dict[Tuple[float, str], Dict[str, List]] = {}
@@ -251,11 +252,11 @@ def format_cases(rows: Sequence[Dict[str, object]], overall: float) -> str:
 def write_report(run_dir: Path, plan_runs: Dict[int, CampaignRun],
                  out: Optional[TextIO] = None) -> Dict[str, object]:
     """
-    Analyse ``run_dir``'s bag; write report.html, the figures and metrics.json into it.
+    Analyze ``run_dir``'s bag; write report.html, the figures and metrics.json into it.
 
     :returns: the metrics written to metrics.json.
     """
-    analysis = analyse_run(load_run(run_dir))
+    analysis = analyze_run(load_run(run_dir))
     timing = loop_timing(analysis.run)
     images = {stem: png_bytes(fig)
               for stem, fig in figures(analysis, timing, run_dir.name, None).items()}
@@ -279,7 +280,6 @@ def run_campaign(args, out: TextIO = sys.stdout) -> int:
     :param args: ``bringup``'s parsed arguments (``--campaign`` and its options).
     :returns: the exit code: 0 when every plan ran and the report was written.
     """
-    from friction_drive_axis.cli.bringup import bring_up, PROG
     try:
         base = load_config(args.params)
         sizes = [float(s) for s in args.sizes.split(',') if s.strip()]
@@ -306,11 +306,11 @@ def run_campaign(args, out: TextIO = sys.stdout) -> int:
         return code
     shutil.move(str(params), run_dir / 'params.yaml')
     shutil.rmtree(work_dir, ignore_errors=True)
-    say('analysing the bag ...')
+    say('analyzing the bag ...')
     try:
         write_report(run_dir, job.plan_ids, out)
     except (AxisError, OSError) as err:
-        return fail(PROG, f'cannot analyse {run_dir}: {err}', EXIT_FAILURE)
+        return fail(PROG, f'cannot analyze {run_dir}: {err}', EXIT_FAILURE)
     say(f'report: {run_dir / "report.html"}, metrics: {run_dir / "metrics.json"} '
         f'({time.monotonic() - started:.0f} s)')
     return EXIT_OK

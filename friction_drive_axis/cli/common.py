@@ -11,8 +11,8 @@ from pathlib import Path
 import sys
 from typing import Any, Optional
 
-from friction_drive_axis.core.config import AxisConfig
-from friction_drive_axis.core.params_file import load_params_file
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import load_params_file
 from friction_drive_axis.share import config_path
 
 DEFAULT_CONFIG = 'axis_sim.yaml'

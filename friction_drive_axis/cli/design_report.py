@@ -10,7 +10,7 @@ from typing import List, Optional
 
 from friction_drive_axis.cli.common import dump_json, EXIT_OK, fail, load_config
 from friction_drive_axis.core.design import design_report, report_as_dict
-from friction_drive_axis.core.errors import ConfigurationError
+from friction_drive_axis.errors import ConfigurationError
 
 PROG = 'design_report'
 

@@ -8,11 +8,14 @@ that the shipped file is current.
 import sys
 from typing import List, Optional
 
-from friction_drive_axis.core.can_config import CanConfig
-from friction_drive_axis.core.config import (ControllerConfig, DesignConfig, DriverConfig,
-                                             SequencerConfig, SharedConfig)
-from friction_drive_axis.core.recorder_config import RecorderConfig
-from friction_drive_axis.core.schema import markdown_table
+from friction_drive_axis.core.config.can import CanConfig
+from friction_drive_axis.core.config.controller import ControllerConfig
+from friction_drive_axis.core.config.design import DesignConfig
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.recorder import RecorderConfig
+from friction_drive_axis.core.config.schema import markdown_table
+from friction_drive_axis.core.config.sequencer import SequencerConfig
+from friction_drive_axis.core.config.shared import SharedConfig
 
 SECTIONS = (
     ('Shared (`/**`: every node declares them; fixed at start-up)', SharedConfig, ()),

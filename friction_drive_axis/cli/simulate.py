@@ -18,15 +18,15 @@ import sys
 import time
 from typing import Any, Dict, List, Optional
 
-from friction_drive_axis.bag.step_table import metrics_table
+from friction_drive_axis.analysis.step_table import metrics_table
 from friction_drive_axis.cli.common import dump_json, EXIT_OK, fail, load_config
-from friction_drive_axis.core.config import AxisConfig
-from friction_drive_axis.core.errors import AxisError
-from friction_drive_axis.core.params_file import with_overrides
-from friction_drive_axis.core.plans import make_plan, PATTERNS, step_sizes
-from friction_drive_axis.core.schema import to_flat
-from friction_drive_axis.core.study import CONTROLLERS, run_case
-from friction_drive_axis.core.tuning import TUNED_PID
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import with_overrides
+from friction_drive_axis.core.config.schema import to_flat
+from friction_drive_axis.core.control.tuning import TUNED_PID
+from friction_drive_axis.core.simulation.study import CONTROLLERS, run_case
+from friction_drive_axis.core.steps.plans import make_plan, PATTERNS, step_sizes
+from friction_drive_axis.errors import AxisError
 
 PROG = 'simulate'
 

@@ -18,7 +18,8 @@ from dataclasses import asdict, dataclass
 import math
 from typing import Dict, List, Tuple
 
-from friction_drive_axis.core.config import AxisConfig, DesignConfig
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.design import DesignConfig
 
 
 def disturbance_error_m(force_n: float, stiffness_n_per_m: float) -> float:

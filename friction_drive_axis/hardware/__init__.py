@@ -1,32 +1,7 @@
 """
-Axis backends behind one interface, found through a lazy registry.
+Axis backends behind one small interface (:mod:`.backend`), found through :mod:`.registry`.
 
-``make_backend('sim', ...)`` never imports python-can; the CAN backend is imported only when
-asked for (python-can's ``can/interfaces/__init__.py`` BACKENDS pattern).
+``sim`` (:mod:`.sim_backend`) runs the core plant in-process; ``can`` (:mod:`.can`) talks to an
+encoder/DAC I/O module over CAN. A backend imports the core and the package's leaves, never the
+nodes.
 """
-
-from importlib import import_module
-from typing import Dict, Tuple
-
-from friction_drive_axis.core.config import DriverConfig, SharedConfig
-from friction_drive_axis.core.errors import ConfigurationError
-
-#: backend name -> (module, class)
-BACKENDS: Dict[str, Tuple[str, str]] = {
-    'sim': ('friction_drive_axis.hardware.sim_backend', 'SimBackend'),
-    'can': ('friction_drive_axis.hardware.can_backend', 'CanBackend'),
-}
-
-
-def make_backend(shared: SharedConfig, driver: DriverConfig):
-    """
-    Build the backend ``driver.backend`` names (not yet opened).
-
-    :raises ConfigurationError: for an unknown backend name.
-    """
-    try:
-        module, cls = BACKENDS[driver.backend]
-    except KeyError:
-        raise ConfigurationError('backend', driver.backend,
-                                 'one of ' + ', '.join(sorted(BACKENDS))) from None
-    return getattr(import_module(module), cls)(shared, driver)

@@ -17,9 +17,10 @@ from dataclasses import dataclass
 import math
 from typing import Dict, Optional
 
-from friction_drive_axis.core.actuator import ForceDac
-from friction_drive_axis.core.config import DriverConfig, SharedConfig
-from friction_drive_axis.core.errors import BackendStateError
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.actuator import ForceDac
+from friction_drive_axis.errors import BackendStateError
 
 
 @dataclass(frozen=True)

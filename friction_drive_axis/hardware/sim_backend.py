@@ -5,8 +5,9 @@ The plant is built once, with the backend: its noise generator is never reseeded
 disable/enable or fault resets, so a run is reproducible bit for bit for a seed.
 """
 
-from friction_drive_axis.core.config import DriverConfig, SharedConfig
-from friction_drive_axis.core.plant import FrictionDrivePlant
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.hardware.backend import AxisBackend
 
 

@@ -12,7 +12,7 @@ from typing import Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from friction_drive_axis.core.errors import CommandRejectedError
+from friction_drive_axis.errors import CommandRejectedError
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState

@@ -15,10 +15,10 @@ boundary.
 
 from typing import Any, Callable, Dict, List, Optional, Tuple, Type
 
-from friction_drive_axis.core.config import SharedConfig
-from friction_drive_axis.core.errors import ConfigurationError
-from friction_drive_axis.core.params_file import SHARED_PARAMETER_NAMES
-from friction_drive_axis.core.schema import from_flat, LeafInfo, leaves, Section, StrTuple
+from friction_drive_axis.core.config.params_file import SHARED_PARAMETER_NAMES
+from friction_drive_axis.core.config.schema import from_flat, LeafInfo, leaves, Section, StrTuple
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.errors import ConfigurationError
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 from rclpy.exceptions import ParameterUninitializedException

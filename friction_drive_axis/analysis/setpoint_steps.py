@@ -1,0 +1,148 @@
+"""
+The steps of a recorded run found from its set-point changes, with the sequencer's windows.
+
+For a run without step events (or analyzed with ``ignore_events``): a set-point that differs
+from the one before it is a step. The steps of a plan (``~/run``) are those one configured dwell
+apart; their windows are exactly the sequencer's. An isolated step (``~/step_forward``,
+``~/move_to``) gets the sequencer's single-step window, replayed from the samples: the settle
+check every ``SETTLE_CHECK_S`` of sample time, the window then ending once its steady-state part
+starts after the settle was confirmed (at most ``settle_timeout_s``). Step sizes are the
+configured ones when the set-points agree with them to 1e-15 m (they differ only by rounding).
+"""
+
+import math
+from typing import Dict, List, Optional, Sequence, Tuple
+
+from friction_drive_axis.analysis.recorded import RecordedRun
+from friction_drive_axis.analysis.time_bases import segment_of, Signals
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, StepWindow
+from friction_drive_axis.core.steps.report import StepReport
+from friction_drive_axis.core.steps.windows import (HOLD_MEAN_S, SETTLE_CHECK_S,
+                                                    settled_window_end_ns)
+from friction_drive_axis.nodes.sequencer.sequencer import StepSequencer
+from friction_drive_axis.timebase import ns_to_s
+
+NS_PER_S = 1_000_000_000
+#: set-points that differ from a configured step size by less than this are that size [m]
+SIZE_SNAP_M = 1e-15
+#: the first step of a time base is the configured size when within this fraction of it
+FIRST_STEP_SNAP = 0.25
+
+
+def _snap(size: float, candidates: Sequence[float], rel: float = 0.0) -> float:
+    for c in candidates:
+        if abs(size - c) <= max(SIZE_SNAP_M, rel * abs(c)):
+            return c
+    return size
+
+
+def plans_from_setpoints(run: RecordedRun, config: AxisConfig, signals: Sequence[Signals],
+                         notes: List[str]) -> List[Tuple[int, List[StepReport]]]:
+    """
+    Return ``(time base, the plan's step reports)`` per plan found in the set-points.
+
+    The reports carry the step, its window and ``controller='unknown'``; their metrics are
+    empty (to be computed on the samples).
+
+    :param notes: gets a sentence for every set-point skipped or step size taken as configured.
+    """
+    sp = run.setpoints
+    if len(sp) == 0:
+        notes.append('no set-points in the bag: no steps')
+        return []
+    seq = StepSequencer(config.shared, config.sequencer)
+    period = config.shared.period_ns
+    c = config.sequencer
+    dwell_ns = max(1, round(round(c.dwell_s * NS_PER_S) / period)) * period
+    candidates = sorted({c.step_size_m, -c.step_size_m, *c.custom_steps_m}, key=abs)
+    # per time base: the target in effect from each stamp on (a repeated stamp: the last wins)
+    per_segment: Dict[int, Dict[int, float]] = {}
+    for stamp, log, target in zip(sp.stamp_ns.tolist(), sp.log_ns.tolist(),
+                                  sp.values[:, 0].tolist()):
+        seg = segment_of(signals, stamp, log)
+        if seg is None:
+            continue  # takes effect outside the recorded samples
+        per_segment.setdefault(seg, {})[stamp] = target
+    plans: List[Tuple[int, List[StepReport]]] = []
+    next_id = 1
+    for seg in sorted(per_segment):
+        sig = signals[seg]
+        prev: Optional[float] = None
+        steps: List[Tuple[int, float, float]] = []
+        for stamp in sorted(per_segment[seg]):
+            target = per_segment[seg][stamp]
+            if prev is None:
+                now = stamp - seq.lead_ns  # the sequencer's latest sample when it planned
+                prev = sig.mean_between(now - round(HOLD_MEAN_S * NS_PER_S) + 1, now)
+                if prev is None:
+                    notes.append(f'set-point at {stamp} ns has no samples before it; its step '
+                                 'size is unknown; skipped')
+                    prev = target
+                    continue
+            if target != prev:
+                size = _snap(target - prev, candidates)
+                if not steps and size not in candidates:
+                    # not planned by the sequencer from the held position: the configured size
+                    # when it is close (the start is then target - size)
+                    size = _snap(size, candidates, FIRST_STEP_SNAP)
+                    if size in candidates:
+                        notes.append(f'first step at {stamp} ns: size taken as the configured '
+                                     f'{size!r} m (set-point minus held position differs)')
+                steps.append((stamp, size, target))
+            prev = target
+        groups: List[List[Tuple[int, float, float]]] = []
+        for step in steps:
+            if groups and step[0] - groups[-1][-1][0] == dwell_ns:
+                groups[-1].append(step)
+            else:
+                groups.append([step])
+        for k, group in enumerate(groups):
+            plan_id = len(plans) + 1
+            if len(group) > 1:
+                reports = [_report(next_id + i, plan_id, 'run', s, (
+                    group[i + 1][0] if i + 1 < len(group) else s[0] + dwell_ns))
+                    for i, s in enumerate(group)]
+            else:
+                end = _single_step_end(sig, config, seq, group[0])
+                limit = groups[k + 1][0][0] if k + 1 < len(groups) else None
+                if limit is not None and end > limit:
+                    end = limit
+                reports = [_report(next_id, plan_id, 'step', group[0], end)]
+            next_id += len(reports)
+            plans.append((seg, reports))
+    return plans
+
+
+def _report(step_id: int, plan_id: int, kind: str, step: Tuple[int, float, float],
+            end_ns: int) -> StepReport:
+    stamp, size, target = step
+    empty = StepMetrics(0, ns_to_s(stamp), size, 1 if size > 0 else -1, False, math.nan, target,
+                        *([math.nan] * 11), resolved=False)
+    return StepReport(step_id, plan_id, kind, size, target, stamp, end_ns, empty, 0, 0,
+                      controller='unknown')
+
+
+def _single_step_end(sig: Signals, config: AxisConfig, seq: StepSequencer,
+                     step: Tuple[int, float, float]) -> int:
+    """Replay the sequencer's settle check of a single step; return its window end [ns]."""
+    stamp, size, target = step
+    period = config.shared.period_ns
+    m_cfg = config.sequencer.metrics
+    timeout = stamp + math.ceil(round(config.sequencer.settle_timeout_s * NS_PER_S) / period) \
+        * period
+    check_ns = round(SETTLE_CHECK_S * NS_PER_S)
+    noise = config.shared.encoder.effective[0]
+    now = stamp + period
+    last = int(sig.stamp_ns[-1])
+    while now <= last:
+        final = now - seq.close_after_ns + period
+        if final > stamp:
+            window = StepWindow(ns_to_s(stamp), size, target, ns_to_s(final + 1))
+            m = analyze_steps(sig.t_s, sig.y_m, [window], m_cfg, noise)[0]
+            if math.isfinite(m.settling_time_s):
+                return settled_window_end_ns(stamp, m.settling_time_s, m_cfg, period, timeout)
+        if now >= timeout:
+            return timeout
+        now += check_ns
+    return min(timeout, last + period)

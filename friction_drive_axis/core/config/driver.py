@@ -1,0 +1,54 @@
+"""The hardware driver node (``axis_driver``) and its cross-check against the shared section."""
+
+from dataclasses import dataclass
+
+from friction_drive_axis.core.config.can import CanConfig, check_can
+from friction_drive_axis.core.config.plant import PlantConfig
+from friction_drive_axis.core.config.schema import param, Section, section
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.errors import ConfigurationError
+
+
+@dataclass(frozen=True)
+class DriverConfig(Section):
+    """The hardware driver node (``axis_driver``)."""
+
+    backend: str = param('sim', 'Hardware backend', choices=('sim', 'can'), read_only=True)
+    watchdog_timeout_s: float = param(0.1, 'Wall time without a command before the output is '
+                                      'zeroed and a fault latched', unit='s', low=1e-3,
+                                      high=10.0)
+    force_limit_n: float = param(30.0, 'Force clamp applied by the driver', unit='N',
+                                 low=0.0, high=1e4)
+    start_enabled: bool = param(False, 'Enable the output at start-up (sim tests and demos)')
+    start_subscribers: int = param(1, 'Lockstep: joint_states subscribers (the controller, a '
+                                   'recorder, a test) matched before tick 0', low=1, high=64)
+    diagnostics_period_s: float = param(1.0, 'Period of /diagnostics', unit='s', low=0.05,
+                                        high=60.0)
+    plant: PlantConfig = section(PlantConfig)
+    can: CanConfig = section(CanConfig)
+
+
+def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
+    """
+    Cross-check the driver against the shared section.
+
+    :raises ConfigurationError: servo period not shorter than tau_sys (paper eq. 7), a force
+        limit above what the DAC can command, a start outside the travel limits, or CAN
+        settings that do not fit the clock mode.
+    """
+    tau = driver.plant.tau_sys_s
+    if shared.dt_s >= tau:
+        raise ConfigurationError('rate_hz', shared.rate_hz,
+                                 f'> {1.0 / tau:.0f} Hz (the servo period must be shorter than '
+                                 f'tau_sys = 2 pi sqrt(M/K_T) = {tau * 1e3:.3f} ms, eq. 7)')
+    if driver.force_limit_n > shared.force_max_n * (1.0 + 1e-12):
+        raise ConfigurationError('force_limit_n', driver.force_limit_n,
+                                 f'<= force_constant_n_per_a * current_max_a = '
+                                 f'{shared.force_max_n!r} N')
+    x0 = driver.plant.initial_position_m
+    if not shared.position_min_m <= x0 <= shared.position_max_m:
+        raise ConfigurationError('plant.initial_position_m', x0,
+                                 f'[position_min_m, position_max_m] = [{shared.position_min_m!r}, '
+                                 f'{shared.position_max_m!r}] m')
+    if driver.backend == 'can':
+        check_can(shared.clock_mode, driver.can)

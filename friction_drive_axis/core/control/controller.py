@@ -1,0 +1,181 @@
+"""
+The axis controller: reference profile + PID + IMC + a model of the actuator.
+
+One call per servo sample, ``update(y, target) -> force``, in this order:
+
+1. reference ``r`` (and its velocity/acceleration for feed-forward) toward the target,
+2. IMC: modelling error from ``y`` and the previously applied commands -> compensation,
+3. PID on ``r - y`` with the compensation added before the output clamp,
+4. the applied force is predicted exactly as the DAC will quantise it and fed to the IMC model.
+
+Hand-overs are bumpless: engaging the IMC hands the held force (the slow mean of the applied
+force) from the PID integrator to the IMC, disengaging hands the IMC's mean estimate back, and
+:meth:`reset` re-initialises at the measured position with the held force kept by the integrator.
+"""
+
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+from friction_drive_axis.core.config.controller import (check_controller, ControllerConfig,
+                                                        transport_delay_samples)
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.control.imc import clamp, ImcCompensator, MEAN_TIME_S
+from friction_drive_axis.core.control.pid import Pid
+from friction_drive_axis.core.control.reference import ReferenceProfile
+from friction_drive_axis.core.plant.actuator import ForceDac
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """
+    Snapshot of the controller's internal signals after one update (SI units).
+
+    Its fields are ``interface.CONTROLLER_STATE_FIELDS``, in order (a test keeps them equal).
+    """
+
+    target_m: float
+    reference_m: float
+    position_m: float
+    error_m: float
+    p_term_n: float
+    i_term_n: float
+    d_term_n: float
+    feedforward_n: float
+    imc_a_pred_m_s2: float
+    imc_a_meas_m_s2: float
+    imc_error_filtered_m_s2: float
+    imc_estimate_n: float
+    imc_compensation_n: float
+    output_n: float
+    applied_n: float
+
+
+class AxisController:
+    """
+    PID + IMC position controller with force output.
+
+    :param shared: servo rate, DAC and force constant, model mass, clock mode.
+    :param config: PID gains, IMC settings and reference profile.
+    :raises ConfigurationError: when the two sections are inconsistent.
+    """
+
+    def __init__(self, shared: SharedConfig, config: ControllerConfig) -> None:
+        check_controller(shared, config)
+        self.shared = shared
+        self.config = config
+        self.dt_s = shared.dt_s
+        self.dac = ForceDac(shared.dac_bits, shared.current_max_a, shared.force_constant_n_per_a)
+        self.pid = Pid(config.pid, self.dac.force_max_n)
+        self.imc = ImcCompensator(config.imc, 1.0 / self.dt_s, shared.mass_eq_kg,
+                                  transport_delay_samples(shared, config.imc))
+        self.profile = ReferenceProfile(config.profile, self.dt_s)
+        self._kv = config.pid.velocity_feedforward_n_s_per_m
+        self._ka = config.pid.acceleration_feedforward_kg
+        self._engaged = False
+        self._alpha = min(1.0, self.dt_s / MEAN_TIME_S)
+        self.target_m = 0.0
+        self.feedforward_n = 0.0
+        self.applied_n = 0.0
+        self.reset(0.0)
+
+    def reset(self, y: float, hold_n: float = 0.0) -> None:
+        """
+        Re-initialise at the measured position: reference := y, IMC history and warm-up reset.
+
+        :param y: measured position [m].
+        :param hold_n: force the PID integrator keeps applying (:meth:`held_force_n` for a
+            bumpless reset of a running axis; 0 at start-up).
+        """
+        self.target_m = y
+        self.profile.reset(y)
+        self.pid.reset(y, hold_n)
+        self.imc.reset(y, hold_n)
+        self._engaged = False
+        self.feedforward_n = 0.0
+        self.applied_n = self.applied_mean_n = hold_n
+
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """
+        Apply new settings between two samples, keeping the loop's state (bumpless at rest).
+
+        Gains, limits and feed-forward take effect at the next update; a new IMC filter starts
+        in the steady state of the current one (:meth:`ImcCompensator.retune`).
+
+        :raises ConfigurationError: when the settings are inconsistent with the shared ones.
+        """
+        check_controller(self.shared, config)
+        self.pid.config = config.pid
+        self._kv = config.pid.velocity_feedforward_n_s_per_m
+        self._ka = config.pid.acceleration_feedforward_kg
+        self.imc.retune(config.imc, transport_delay_samples(self.shared, config.imc))
+        if config.profile != self.config.profile:
+            profile = ReferenceProfile(config.profile, self.dt_s)
+            profile.reset(self.profile.position_m if not self.profile.is_step
+                          else self.target_m)
+            self.profile = profile
+        self.config = config
+
+    def held_force_n(self) -> float:
+        """Return the static force the loop holds: the slow mean of the applied force."""
+        return self.applied_mean_n
+
+    def set_target(self, target_m: float) -> None:
+        """Set the target the reference approaches from the next update on."""
+        self.target_m = target_m
+
+    def set_imc(self, enabled: bool) -> None:
+        """Engage or disengage the IMC compensation (bumpless, at the next sample)."""
+        self.imc.enabled = enabled
+
+    def update(self, y: float, target_m: float, acted_n: Optional[float] = None) -> float:
+        """
+        Compute the force command for one sample.
+
+        :param y: measured position of this sample [m].
+        :param target_m: target position in effect at this sample [m].
+        :param acted_n: the force that acted over the period ending at this sample, as the
+            driver reports it (joint_states effort); see :meth:`ImcCompensator.update`.
+        :returns: the force command [N], clamped to the DAC's full scale.
+        """
+        self.target_m = target_m
+        profile = self.profile
+        if profile.is_step:
+            r = target_m
+            ff = 0.0
+        else:
+            r, v, a = profile.update(target_m)
+            ff = self._kv * v + self._ka * a
+        imc = self.imc
+        comp = imc.update(y, acted_n)
+        engaged = imc.engaged
+        if engaged != self._engaged:
+            # hand-over between integrator and IMC, with slow means (the instantaneous values
+            # carry encoder noise): at rest the IMC estimate equals the applied force, so on
+            # engaging the integrator gives that up; on disengaging it takes the IMC's mean
+            # (what the IMC takes over is at most its clamp)
+            self.pid.absorb(-clamp(self.applied_mean_n, imc.config.limit_n) if engaged
+                            else imc.estimate_mean_n)
+            self._engaged = engaged
+        self.feedforward_n = ff
+        out = self.pid.update(r, y, self.dt_s, ff, comp)
+        self.applied_n = applied = self.dac.applied_force_n(out)
+        self.applied_mean_n += self._alpha * (applied - self.applied_mean_n)
+        imc.record(applied)
+        return out
+
+    def state_values(self) -> Tuple[float, ...]:
+        """Return the internal signals of the last update, in CONTROLLER_STATE_FIELDS order."""
+        pid, imc = self.pid, self.imc
+        y = pid.y_prev
+        return (self.target_m, self.profile.position_m if not self.profile.is_step
+                else self.target_m, y, self.target_m - y, pid.p_term, pid.i_term, pid.d_term,
+                self.feedforward_n, imc.a_pred, imc.a_meas, imc.error_filtered, imc.estimate_n,
+                imc.compensation_n, pid.output, self.applied_n)
+
+    def state(self) -> ControllerState:
+        """Return the internal signals of the last update, named."""
+        return ControllerState(*self.state_values())
+
+    def __repr__(self) -> str:
+        """Show the components."""
+        return f'AxisController(dt={self.dt_s:g} s, {self.pid!r}, {self.imc!r})'

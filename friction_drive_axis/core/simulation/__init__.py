@@ -1,0 +1,1 @@
+"""The closed loop offline, in the nodes' lockstep order, and studies that run it."""

@@ -1,0 +1,107 @@
+"""
+Offline closed loop: the plant's tick and the controller's update in the lockstep order.
+
+Per tick k (t_k = k * period): ``y = plant.output()``; at k = 0 the controller is reset at y
+(it holds the measured position until the first set-point); the target in effect at t_k (the
+last set-point stamped <= t_k); ``u = controller.update(y, target)``; ``plant.apply(u)``. The
+ROS driver and controller call exactly these methods in exactly this order, so a lockstep ROS
+run reproduces a simulation bit for bit. In ``realtime`` clock mode the driver applies, at tick
+k, the command that answered tick k-1; the simulation models that one-sample transport delay
+too.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, Union
+
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.core.steps.plans import StepPlan
+from friction_drive_axis.timebase import ns_to_s
+import numpy as np
+
+#: per-tick signals of a :class:`SimulationResult`, in file column order
+SIGNALS = ('t_s', 'y_m', 'target_m', 'reference_m', 'command_n', 'applied_n', 'x_true_m',
+           'imc_a_pred_m_s2', 'imc_a_meas_m_s2', 'imc_error_filtered_m_s2', 'imc_estimate_n',
+           'imc_compensation_n', 'friction_n')
+
+
+@dataclass
+class SimulationResult:
+    """Per-tick arrays of one closed-loop run (SI units) and what produced them."""
+
+    config: AxisConfig
+    plan: StepPlan
+    signals: Dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        """Give the signals as attributes: ``result.y_m``."""
+        if name != 'signals' and not name.startswith('__') and name in self.signals:
+            return self.signals[name]
+        raise AttributeError(name)
+
+    @property
+    def ticks(self) -> int:
+        """Return the number of servo ticks simulated."""
+        return len(self.signals['t_s'])
+
+    def save(self, path: Union[str, Path]) -> None:
+        """Write every signal to ``.npz`` (compressed arrays) or ``.csv`` (one column each)."""
+        path = Path(path)
+        if path.suffix == '.npz':
+            np.savez_compressed(path, **self.signals)  # type: ignore[arg-type]
+        elif path.suffix == '.csv':
+            data = np.column_stack([self.signals[s] for s in SIGNALS])
+            np.savetxt(path, data, delimiter=',', header=','.join(SIGNALS), comments='',
+                       fmt='%.17g')
+        else:
+            raise ValueError(f'output file must end in .npz or .csv, got {path.name!r}')
+
+
+def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
+    """
+    Run the closed loop from t = 0 to the end of the plan.
+
+    :param config: the whole axis configuration (plant from the driver section, controller from
+        the controller section, shared servo rate, DAC and encoder).
+    :param plan: absolute step times and targets.
+    """
+    shared = config.shared
+    plant = FrictionDrivePlant(config.driver.plant, shared)
+    ctrl = AxisController(shared, config.controller)
+    period_ns = shared.period_ns
+    ticks = plan.end_ns // period_ns
+    delayed = shared.clock_mode == 'realtime'
+    cols = {name: [0.0] * ticks for name in SIGNALS}
+    (t_s, y_m, target_m, reference_m, command_n, applied_n, x_true_m, a_pred, a_meas, e_f,
+     est, comp, fric) = [cols[name] for name in SIGNALS]
+    schedule = SetpointSchedule()
+    for step in plan.steps:
+        schedule.push(step.time_ns, step.target_m)
+    pending = 0.0
+    imc, pid, profile = ctrl.imc, ctrl.pid, ctrl.profile
+    for k in range(ticks):
+        t_ns = k * period_ns
+        y = plant.output()
+        if k == 0:
+            ctrl.reset(y)
+        target = schedule.advance(t_ns)
+        if target is None:
+            target = ctrl.target_m  # hold until the first set-point
+        u = ctrl.update(y, target, plant.applied_force_n)
+        if delayed:
+            u, pending = pending, u
+        t_s[k] = ns_to_s(t_ns)
+        y_m[k] = y
+        target_m[k] = target
+        reference_m[k] = target if profile.is_step else profile.position_m
+        command_n[k] = pid.output
+        applied_n[k] = ctrl.applied_n
+        a_pred[k], a_meas[k], e_f[k] = imc.a_pred, imc.a_meas, imc.error_filtered
+        est[k], comp[k] = imc.estimate_n, imc.compensation_n
+        x_true_m[k] = plant.position_m
+        fric[k] = plant.friction_force_n
+        plant.apply(u)
+    return SimulationResult(config, plan, {name: np.asarray(v) for name, v in cols.items()})

@@ -1,0 +1,72 @@
+"""
+Delta-t studies: a controller on the configured plant against the same on the frictionless one.
+
+The paper's headline in numbers: PID alone shows the pre-rolling delay Delta-t (``t50`` minus the
+``t50`` of the same controller on the frictionless plant); PID + IMC removes most of it.
+"""
+
+from dataclasses import dataclass
+from typing import Dict, List
+
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.params_file import with_overrides
+from friction_drive_axis.core.simulation.closed_loop import simulate, SimulationResult
+from friction_drive_axis.core.steps.metrics import (analyze_steps, StepMetrics, summarize,
+                                                    windows_from_steps)
+from friction_drive_axis.core.steps.plans import StepPlan
+
+CONTROLLERS = ('pid', 'pid+imc')
+
+
+@dataclass
+class CaseResult:
+    """One controller on one plan: the run, its step metrics and their medians."""
+
+    controller: str
+    result: SimulationResult
+    metrics: List[StepMetrics]
+    summary: Dict[str, float]
+
+
+def with_controller(config: AxisConfig, controller: str) -> AxisConfig:
+    """Return ``config`` with the IMC switched for ``controller`` ('pid' or 'pid+imc')."""
+    if controller not in CONTROLLERS:
+        raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
+    return with_overrides(config, {'controller.imc.enabled': controller == 'pid+imc'})
+
+
+def frictionless(config: AxisConfig) -> AxisConfig:
+    """Return ``config`` on the frictionless plant (the nominal run for Delta-t)."""
+    return with_overrides(config, {'driver.plant.friction.model': 'none'})
+
+
+def plan_metrics(config: AxisConfig, plan: StepPlan, result: SimulationResult,
+                 nominal: List[StepMetrics] = None) -> List[StepMetrics]:
+    """Compute the step metrics of a run of ``plan`` (on its measured position)."""
+    windows = windows_from_steps([(s.time_s, s.size_m, s.target_m) for s in plan.steps],
+                                 plan.duration_s)
+    return analyze_steps(result.t_s, result.y_m, windows, config.sequencer.metrics,
+                         config.shared.encoder.effective[0], nominal)
+
+
+def run_case(config: AxisConfig, plan: StepPlan, controller: str,
+             with_nominal: bool = True) -> CaseResult:
+    """
+    Simulate ``controller`` on ``plan``; with ``with_nominal`` also on the frictionless plant.
+
+    :returns: the run on the configured plant, with ``delay_s`` filled in when a nominal run
+        was made and the configured plant has friction.
+    """
+    cfg = with_controller(config, controller)
+    nominal = None
+    if with_nominal and cfg.driver.plant.friction.model != 'none':
+        nom_cfg = frictionless(cfg)
+        nominal = plan_metrics(nom_cfg, plan, simulate(nom_cfg, plan))
+    result = simulate(cfg, plan)
+    metrics = plan_metrics(cfg, plan, result, nominal)
+    return CaseResult(controller, result, metrics, summarize(metrics))
+
+
+def delay_removed_fraction(pid: CaseResult, imc: CaseResult) -> float:
+    """Fraction of PID's median Delta-t that PID + IMC removes."""
+    return 1.0 - imc.summary['median_delay_s'] / pid.summary['median_delay_s']

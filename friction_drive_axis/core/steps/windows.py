@@ -1,0 +1,60 @@
+"""
+The timing rules of step windows: where a window ends, when set-points are handed out.
+
+The step sequencer applies them live (``nodes.sequencer``) and the analysis of a recording
+replays them (``analysis.setpoint_steps``), so both measure the same windows. Step windows, on
+which the metrics are computed with :func:`core.steps.metrics.analyze_steps`:
+
+* a plan step (``~/run``): ``[step time, next step time)``; the last one ends after its dwell;
+* a single step (``~/step_forward``, ``~/step_reverse``, ``~/move_to``): the window ends when its
+  steady-state part (the last ``steady_state_fraction``) starts after the settle was confirmed
+  and spans at least ``baseline_s``: ``L = max(t_confirmed / (1 - fraction), baseline_s /
+  fraction)`` with ``t_confirmed = settling time + settle_dwell_s``, rounded up to a tick, at
+  most ``settle_timeout_s`` (then the step has *timed out* if it never settled). The settle
+  check runs every ``SETTLE_CHECK_S`` of sample time.
+
+A step's metrics are those :func:`analyze_steps` gives for it over the whole recording with the
+windows of its plan: it is called on the samples from the previous step's baseline on, with the
+previous and the current window (``resolved`` and ``first_after_reversal`` depend on the
+previous step only), once the samples reach the window end plus half the transient smoothing.
+Sample times are ``ns_to_s(stamp_ns)``. An analysis of a recording that does the same (see
+:func:`core.steps.report.windows_of`) gets the same numbers, bit for bit.
+"""
+
+import math
+
+from friction_drive_axis.core.config.sequencer import MetricsConfig, SequencerConfig
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.timebase import NS_PER_S
+
+#: how often a single step is checked for having settled (sample time)
+SETTLE_CHECK_S = 0.005
+#: the current set-point before any was sent: the mean measured position over this span
+HOLD_MEAN_S = 0.01
+
+
+def lead_ns(config: SequencerConfig, period_ns: int) -> int:
+    """Return how far ahead of its effective time a set-point is handed out (>= one period)."""
+    return max(1, math.ceil(round(config.lead_s * NS_PER_S) / period_ns)) * period_ns
+
+
+def close_after_ns(config: MetricsConfig, shared: SharedConfig) -> int:
+    """Return how long after a window end its metrics are final: half the transient smoothing."""
+    smoothing = round(config.transient_smoothing_s / shared.dt_s)
+    return (smoothing // 2 + 1) * shared.period_ns
+
+
+def settled_window_end_ns(step_ns: int, settling_time_s: float, config: MetricsConfig,
+                          period_ns: int, timeout_ns: int) -> int:
+    """
+    Return the end of a single step's window once its settling time is known [ns].
+
+    The window is long enough that its steady-state part (the last ``steady_state_fraction``)
+    starts after the settle was confirmed (``settle_dwell_s`` after settling) and spans at least
+    ``baseline_s``; it ends on a servo tick, at the latest at ``timeout_ns``.
+    """
+    f = config.steady_state_fraction
+    confirmed = settling_time_s + config.settle_dwell_s
+    length = max(confirmed / (1.0 - f) if f < 1.0 else confirmed, config.baseline_s / f)
+    ticks = math.ceil(round(length * NS_PER_S) / period_ns)
+    return min(step_ns + ticks * period_ns, timeout_ns)

@@ -1,0 +1,236 @@
+"""
+The controller node's sample handling, ROS-free: one answer per joint_states sample.
+
+Wraps the core :class:`~friction_drive_axis.core.control.controller.AxisController` and
+:class:`~friction_drive_axis.core.control.setpoints.SetpointSchedule` and adds what a loop over
+topics needs, in the order the offline ``simulate`` uses, so a lockstep ROS run is exact:
+
+* samples are keyed by stamp: the first one resets the core at the measured position and
+  drops set-points stamped before it (the transient-local history a restarted controller
+  receives again: applying it would pull the axis back to an old target); a
+  repeated stamp (the driver re-published a state) is answered again with the same command
+  without updating the core twice; an older stamp than the last answered is dropped;
+* until the driver's ``enabled`` state is known, samples are buffered (tick 0 is computed with
+  the right state); while the driver reports *disabled* the answer is a zero force and the core
+  is re-initialised at the measured position every sample; on the change to *enabled* it is
+  reset there once more (bumpless: the reference is the measured position);
+* parameter changes, ``~/reset`` and ``~/set_imc`` are queued and applied at the next sample
+  boundary, never in the middle of an update;
+* stale feedback (no sample for ``stale_timeout_s`` of wall time, :meth:`check_stale`) freezes
+  the loop; when samples resume the core is reset at the measured position, keeping the held
+  force (no jump). In lockstep a resume with the very next stamp means sim time did not run
+  meanwhile (the driver waited), so nothing is reset and the run stays exact;
+* a set-point stamped at or before the last computed sample is *late*: counted, a fault in
+  lockstep (reported), counted in realtime; it takes effect at the next sample.
+
+Whenever the core is re-initialised at the measured position, the target in effect is dropped
+(the reference becomes the measured position); set-points stamped in the future stay queued.
+"""
+
+from collections import Counter, deque
+from typing import Callable, Deque, Optional, Sequence, Tuple
+
+from friction_drive_axis.core.config.controller import ControllerConfig, transport_delay_samples
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.control.setpoints import SetpointSchedule
+
+#: samples kept while waiting for the driver's enable state
+DEFER_CAPACITY = 1000
+
+Answer = Callable[[int, float, Sequence[float]], None]
+
+
+class ControlLoop:
+    """
+    Answer every state sample with one force command.
+
+    :param shared: servo rate, clock mode, DAC.
+    :param config: the controller section.
+    :param answer: called with ``(stamp_ns, force_n, state_values)`` once per sample;
+        ``state_values`` follow ``STATE_FIELDS`` (empty while :attr:`record_state` is False).
+    """
+
+    def __init__(self, shared: SharedConfig, config: ControllerConfig, answer: Answer) -> None:
+        self.shared = shared
+        self.config = config
+        self.lockstep = shared.clock_mode == 'lockstep'
+        self.period_ns = shared.period_ns
+        self.ctrl = AxisController(shared, config)
+        self.schedule = SetpointSchedule()
+        self._answer = answer
+        self.counters: Counter = Counter()
+        #: the driver's enable state (None until received)
+        self.driver_enabled: Optional[bool] = None
+        self.stale = False
+        self.last_sample_s: Optional[float] = None
+        self.last_stamp_ns: Optional[int] = None
+        self.first_stamp_ns: Optional[int] = None
+        self.last_late_ns: Optional[int] = None
+        self._last_force = 0.0
+        self._last_values: Tuple[float, ...] = ()
+        #: build the controller_state values (only when someone subscribes to them)
+        self.record_state = True
+        self._acting = False  # the last computed sample was enabled
+        self._deferred: Deque[Tuple[int, float, Optional[float]]] = deque()
+        self._pending_config: Optional[ControllerConfig] = None
+        self._pending_imc: Optional[bool] = None
+        self._pending_reset = False
+
+    # -- inputs --------------------------------------------------------------------------------
+    def on_enabled(self, enabled: bool) -> None:
+        """Take the driver's enable state; answer the samples buffered until it was known."""
+        self.driver_enabled = enabled
+        while self._deferred:
+            self._compute(*self._deferred.popleft())
+
+    def on_sample(self, stamp_ns: int, y: float, now_s: float,
+                  acted_n: Optional[float] = None) -> None:
+        """
+        Take one joint_states sample at wall time ``now_s``.
+
+        :param stamp_ns: the sample's stamp [ns].
+        :param y: measured position [m].
+        :param acted_n: the force the driver applied over the period ending at this sample
+            (joint_states effort) [N]; the IMC model uses it (``imc.model_input: applied``).
+        """
+        self.last_sample_s = now_s
+        if self.driver_enabled is None:
+            if len(self._deferred) >= DEFER_CAPACITY:
+                self._deferred.popleft()
+                self.counters['deferred_dropped'] += 1
+            self._deferred.append((stamp_ns, y, acted_n))
+            self.counters['deferred'] += 1
+            return
+        self._compute(stamp_ns, y, acted_n)
+
+    def on_setpoint(self, stamp_ns: int, target_m: float) -> bool:
+        """
+        Queue a target effective at ``stamp_ns``; False (and counted) when it is late.
+
+        A set-point stamped before the first sample this controller computed is history (what
+        a transient-local publisher hands a restarted controller): dropped and counted.
+        """
+        if self.first_stamp_ns is not None and stamp_ns < self.first_stamp_ns:
+            self.counters['history_dropped'] += 1
+            return True
+        on_time = self.schedule.push(stamp_ns, target_m)
+        self.counters['setpoints'] += 1
+        if not on_time:
+            self.counters['late_setpoints'] += 1
+            self.last_late_ns = stamp_ns
+        return on_time
+
+    def check_stale(self, now_s: float) -> bool:
+        """Freeze when no sample came for ``stale_timeout_s``; True when stale."""
+        if (not self.stale and self.last_sample_s is not None
+                and now_s - self.last_sample_s > self.config.stale_timeout_s):
+            self.stale = True
+            self.counters['stale_events'] += 1
+        return self.stale
+
+    # -- commands queued for the next sample boundary -----------------------------------------
+    def reconfigure(self, config: ControllerConfig) -> None:
+        """Apply a validated controller section at the next sample."""
+        self._pending_config = config
+
+    def set_imc(self, enabled: bool) -> None:
+        """Engage or disengage the IMC at the next sample (bumpless, in the core)."""
+        self._pending_imc = enabled
+
+    def request_reset(self) -> None:
+        """Bumpless reset at the next sample: reference := measured position, queue cleared."""
+        self._pending_reset = True
+
+    # -- the sample ----------------------------------------------------------------------------
+    def _reinit(self, y: float, hold_n: float = 0.0) -> None:
+        self.ctrl.reset(y, hold_n)
+        self.schedule.current_m = None  # the reference is the measured position
+
+    def _drop_history(self, stamp_ns: int) -> None:
+        """Forget set-points stamped before the first sample (transient-local history)."""
+        before = self.schedule.pending
+        self.schedule.advance(stamp_ns - 1)
+        self.schedule.current_m = None
+        self.counters['history_dropped'] += before - self.schedule.pending
+
+    def _compute(self, stamp_ns: int, y: float, acted_n: Optional[float] = None) -> None:
+        last = self.last_stamp_ns
+        if last is not None and stamp_ns <= last:
+            if stamp_ns == last:  # a re-published state: same answer, core untouched
+                self.counters['duplicates'] += 1
+                self._answer(stamp_ns, self._last_force, self._last_values)
+            else:
+                self.counters['out_of_order'] += 1
+            return
+        ctrl = self.ctrl
+        # sample boundary: queued changes first
+        if self._pending_config is not None:
+            ctrl.reconfigure(self._pending_config)
+            self.config = self._pending_config
+            self._pending_config = None
+        if self._pending_imc is not None:
+            ctrl.set_imc(self._pending_imc)
+            self._pending_imc = None
+        first = last is None
+        if first:
+            ctrl.reset(y)
+            self.first_stamp_ns = stamp_ns
+            self._drop_history(stamp_ns)
+        elif self.stale:
+            self.stale = False
+            if not (self.lockstep and stamp_ns == last + self.period_ns):
+                self._reinit(y, ctrl.held_force_n() if self._acting else 0.0)
+                self.counters['stale_resets'] += 1
+        if self._pending_reset:
+            self._pending_reset = False
+            ctrl.reset(y, ctrl.held_force_n() if self._acting else 0.0)
+            self.schedule.clear()
+            self.counters['resets'] += 1
+        enabled = bool(self.driver_enabled)
+        if not enabled:
+            self._reinit(y)
+        elif not self._acting and not first:
+            self._reinit(y)  # the driver just enabled: start at the measured position
+            self.counters['enable_resets'] += 1
+        target = self.schedule.advance(stamp_ns)
+        if enabled:
+            force = ctrl.update(y, ctrl.target_m if target is None else target, acted_n)
+            if ctrl.pid.saturated:
+                self.counters['saturated'] += 1
+        else:
+            force = 0.0
+        self._acting = enabled
+        self.last_stamp_ns = stamp_ns
+        self.counters['samples'] += 1
+        values = ctrl.state_values() if self.record_state else ()
+        if values and not enabled:
+            values = values[:-2] + (0.0, 0.0)  # output_n, applied_n: nothing commanded
+        self._last_force, self._last_values = force, values
+        self._answer(stamp_ns, force, values)
+
+    # -- reporting -----------------------------------------------------------------------------
+    @property
+    def late_fault(self) -> bool:
+        """Tell whether, in lockstep, a set-point arrived after its effective time (a fault)."""
+        return self.lockstep and self.counters['late_setpoints'] > 0
+
+    def diagnostic_values(self) -> Sequence[Tuple[str, str]]:
+        """Return key/values for the controller's /diagnostics status."""
+        ctrl = self.ctrl
+        c = self.counters
+        keys = ('samples', 'duplicates', 'out_of_order', 'deferred', 'deferred_dropped',
+                'setpoints', 'late_setpoints', 'history_dropped', 'saturated', 'stale_events',
+                'stale_resets', 'enable_resets', 'resets')
+        values = [('clock_mode', self.shared.clock_mode),
+                  ('driver_enabled', str(self.driver_enabled)), ('stale', str(self.stale)),
+                  ('imc_enabled', str(ctrl.imc.enabled)), ('imc_engaged', str(ctrl.imc.engaged)),
+                  ('imc_transport_delay_samples',
+                   str(transport_delay_samples(self.shared, self.config.imc))),
+                  ('target_m', repr(ctrl.target_m)),
+                  ('setpoints_pending', str(self.schedule.pending)),
+                  ('last_stamp_ns', str(self.last_stamp_ns)),
+                  ('last_late_setpoint_ns', str(self.last_late_ns)),
+                  ('held_force_n', repr(ctrl.held_force_n()))]
+        values += [(k, str(c[k])) for k in keys]
+        return values

@@ -1,0 +1,184 @@
+"""
+The PID + IMC controller node ``axis_controller``.
+
+Thin glue around :class:`~friction_drive_axis.nodes.controller.control_loop.ControlLoop`
+(sample handling) and the core ``AxisController``:
+
+* subscribes ``enabled`` (the driver's latched state), ``setpoint`` (position = target [m],
+  stamp = effective time; reliable, keep-all, transient-local) and ``joint_states``;
+* publishes ``joint_command`` (exactly one per state sample, stamped with it, effort = force
+  [N]), ``controller_state`` (one record per sample, names = CONTROLLER_STATE_FIELDS) and
+  ``/diagnostics`` at 1 Hz;
+* services ``~/set_imc`` (SetBool; sets the ``imc.enabled`` parameter) and ``~/reset``
+  (Trigger: bumpless, reference := measured position, set-point queue cleared);
+* parameters: the shared section (fixed at start-up) and the controller section (live:
+  validated by the core's rules, applied at the next sample boundary).
+"""
+
+import sys
+import time
+from typing import Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray
+from friction_drive_axis import cdr
+from friction_drive_axis.core.config.controller import check_controller, ControllerConfig
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.errors import AxisError
+from friction_drive_axis.interface import (CONTROLLER_NODE, CONTROLLER_STATE,
+                                           CONTROLLER_STATE_FIELDS, DIAGNOSTICS, ENABLED,
+                                           JOINT_COMMAND, JOINT_STATES, SETPOINT)
+from friction_drive_axis.nodes import messages
+from friction_drive_axis.nodes.controller.control_loop import ControlLoop
+from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
+from friction_drive_axis.nodes.qos import (DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS, RECORD_QOS,
+                                           SETPOINT_QOS)
+from friction_drive_axis.nodes.spin import spin_node
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import SetBool, Trigger
+
+#: period of /diagnostics [s]
+DIAGNOSTICS_PERIOD_S = 1.0
+#: the stale check runs this many times per stale_timeout_s
+STALE_CHECKS = 5
+
+
+class AxisControllerNode(Node):
+    """The ``axis_controller`` node: PID + IMC over joint_states -> joint_command."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(CONTROLLER_NODE, **kwargs)
+        # parameters
+        self.params = NodeConfig(self, ControllerConfig, check_controller)
+        self.add_on_set_parameters_callback(refuse_shared_changes)
+        self.params.on_change(self._on_config)
+        shared: SharedConfig = self.params.shared
+        config: ControllerConfig = self.params.section
+        self.shared = shared
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # core objects
+        self.loop = ControlLoop(shared, config, self._publish_answer)
+        self._command_codec = cdr.JointStateEncoder([shared.joint_name])
+        self._state_decoder = cdr.JointStateDecoder()
+        self._record_codec = cdr.JointStateEncoder(CONTROLLER_STATE_FIELDS)
+        # publishers
+        self._command_pub = self.create_publisher(JointState, JOINT_COMMAND, LOOP_QOS)
+        self._record_pub = self.create_publisher(JointState, CONTROLLER_STATE, RECORD_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self._recorded = self.loop.record_state = False
+        # subscriptions (enabled first: the executor then takes it before a state sample)
+        self.create_subscription(Bool, ENABLED, self._on_enabled, ENABLED_QOS)
+        self.create_subscription(JointState, SETPOINT, self._on_setpoint, SETPOINT_QOS)
+        self.create_subscription(JointState, JOINT_STATES, self._on_state, LOOP_QOS, raw=True)
+        # services
+        self.create_service(SetBool, '~/set_imc', self._on_set_imc)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        # timers
+        self._stale_timer = self.create_timer(config.stale_timeout_s / STALE_CHECKS,
+                                              self._on_stale_timer, clock=steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
+        self.get_logger().info(f'{shared.clock_mode} at {shared.rate_hz:g} Hz; '
+                               f'{self.loop.ctrl!r}')
+
+    # -- callbacks -----------------------------------------------------------------------------
+    def _publish_answer(self, stamp_ns: int, force_n: float, values: Sequence[float]) -> None:
+        # serialised by the fast codec: rclpy's generic serialiser costs ~10x more per sample
+        self._command_pub.publish(self._command_codec.encode(stamp_ns, (), (), (force_n,)))
+        if self._recorded and values:  # someone listens (checked every stale-timer period)
+            self._record_pub.publish(self._record_codec.encode(stamp_ns, values))
+
+    def _on_state(self, data: bytes) -> None:
+        try:
+            state = self._state_decoder(data)
+        except AxisError:
+            state = None
+        if state is None or not state.position:
+            self.loop.counters['bad_samples'] += 1
+            return
+        self.loop.on_sample(state.stamp_ns, state.position[0], time.monotonic(),
+                            state.effort[0] if state.effort else None)
+
+    def _on_enabled(self, msg: Bool) -> None:
+        self.loop.on_enabled(msg.data)
+
+    def _on_setpoint(self, msg: JointState) -> None:
+        try:
+            stamp_ns, target = messages.read_setpoint(msg)
+        except AxisError as err:
+            self.loop.counters['rejected_setpoints'] += 1
+            self.get_logger().warning(f'set-point rejected: {err}')
+            return
+        lo, hi = self.shared.position_min_m, self.shared.position_max_m
+        if not lo <= target <= hi:
+            self.loop.counters['rejected_setpoints'] += 1
+            self.get_logger().warning(f'set-point rejected: target {target!r} m outside the '
+                                      f'travel limits [{lo!r}, {hi!r}] m')
+            return
+        if not self.loop.on_setpoint(stamp_ns, target):
+            self.get_logger().warning(
+                f'late set-point: effective {stamp_ns} ns, already computed '
+                f'{self.loop.schedule.now_ns} ns'
+                + (' (a fault in lockstep)' if self.loop.lockstep else ''))
+
+    def _on_stale_timer(self) -> None:
+        self._recorded = self._record_pub.get_subscription_count() > 0
+        self.loop.record_state = self._recorded
+        loop = self.loop
+        was = loop.stale
+        if loop.check_stale(time.monotonic()) and not was:
+            self.get_logger().warning(
+                f'stale feedback: no joint_states for {loop.config.stale_timeout_s:g} s; '
+                'frozen until samples resume')
+
+    # -- services ------------------------------------------------------------------------------
+    def _on_set_imc(self, request: SetBool.Request, response: SetBool.Response):
+        result = self.set_parameters([Parameter('imc.enabled', Parameter.Type.BOOL,
+                                                bool(request.data))])[0]
+        response.success = result.successful
+        response.message = (f'IMC {"engaged" if request.data else "disengaged"} from the next '
+                            'sample' if result.successful else f'refused: {result.reason}')
+        return response
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+        self.loop.request_reset()
+        response.success = True
+        response.message = ('reset at the next sample: reference := measured position, '
+                            'held force kept, set-point queue cleared')
+        return response
+
+    # -- parameters ----------------------------------------------------------------------------
+    def _on_config(self, shared: SharedConfig, config: ControllerConfig) -> None:
+        self.loop.reconfigure(config)
+        period = config.stale_timeout_s / STALE_CHECKS
+        if abs(self._stale_timer.timer_period_ns - period * 1e9) > 1.0:
+            self._stale_timer.timer_period_ns = round(period * 1e9)
+
+    # -- diagnostics ---------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        loop = self.loop
+        c = loop.counters
+        if loop.late_fault:
+            level, message = 'error', f'late set-point(s) in lockstep: {c["late_setpoints"]}'
+        elif loop.stale:
+            level, message = 'warn', 'stale feedback: no joint_states'
+        elif loop.driver_enabled is None:
+            level, message = 'warn', 'waiting for the driver'
+        elif not loop.driver_enabled:
+            level, message = 'ok', 'driver disabled: commanding zero'
+        else:
+            level, message = 'ok', 'controlling'
+        self._diag_pub.publish(messages.diagnostic_array(
+            self.get_clock().now().nanoseconds, self.get_fully_qualified_name(), 'pid_imc',
+            level, message, loop.diagnostic_values()))
+
+
+def main(args=None) -> int:
+    """Run the controller until SIGINT/SIGTERM."""
+    return spin_node(AxisControllerNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
