@@ -2,7 +2,7 @@
 Core speed: controller update, plant period, offline closed loop (prints figures).
 
 Usage: ``python bench/bench_core.py [--repeat 5]``. Each figure is the median over repeats.
-Goals (issue 3): controller update <= 5 us; offline >= 20x real time at 10 kHz. ``make bench``
+Goals: controller update <= 5 us; offline >= 20x real time at 10 kHz. ``make bench``
 runs it twice: on the .py sources, and with ``PYTHONPATH=build/compiled`` on the optional
 mypyc build of the same modules (``make compiled``).
 """

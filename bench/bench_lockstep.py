@@ -2,7 +2,7 @@
 Lockstep speed: ticks/s of driver + controller (+ the step sequencer, when installed).
 
 Usage: ``python bench/bench_lockstep.py [--windows 5] [--no-sequencer]``. Goal: >= 3.5 k
-ticks/s with driver + controller + sequencer (issue 4).
+ticks/s with driver + controller + sequencer.
 
 The rate is the driver's ``loop_rate_hz`` diagnostics (ticks per 1 s window; median over
 ``--windows`` windows after one warm-up window), so nothing is added to the per-tick path. Also

@@ -2,8 +2,8 @@
 Realtime loop timing: driver + controller on the wall clock at 2 kHz.
 
 Usage: ``python bench/bench_realtime.py [--seconds 60] [--rate 2000.0] [--no-imc]
-[--imc-delay N]``. Goals
-(issue 4): fewer than 0.1 % of cycles later than 1.5 periods; command latency below one period
+[--imc-delay N]``. Goals:
+fewer than 0.1 % of cycles later than 1.5 periods; command latency below one period
 (the PID+IMC defaults assume the command acts one sample late).
 
 The driver starts disabled; once the controller answers, ``~/enable`` starts the measurement

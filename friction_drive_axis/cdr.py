@@ -21,9 +21,9 @@ import struct
 from typing import NamedTuple, Optional, Sequence, Tuple
 
 from friction_drive_axis.errors import CommandRejectedError
+from friction_drive_axis.timebase import NS_PER_S
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
-NS_PER_S = 1_000_000_000
 #: plain CDR, little endian (what rmw_fastrtps writes on x86)
 ENCAPSULATION_LE = b'\x00\x01\x00\x00'
 _ENDIAN = {b'\x00\x01': '<', b'\x00\x00': '>'}

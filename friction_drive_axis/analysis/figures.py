@@ -17,9 +17,10 @@ Lengths in nm and times in ms or s, as people read them; every function returns 
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from friction_drive_axis.analysis.steps import AnalysedStep, Analysis
-from friction_drive_axis.analysis.timing import LoopTiming
+from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep
+from friction_drive_axis.analysis.timing import RecordedTiming
 from friction_drive_axis.core.steps.metrics import centred_average
+from friction_drive_axis.timebase import ns_to_s
 from matplotlib.figure import Figure
 import numpy as np
 
@@ -64,7 +65,7 @@ def run_figure(analysis: Analysis, title: str = '') -> Figure:
     stamp = run.joint_states.stamp_ns[begin:end]
     y = run.joint_states.values[begin:end, 0]
     t0 = int(stamp[0]) if len(stamp) else 0
-    t = (stamp - t0) * 1e-9
+    t = ns_to_s(stamp - t0)
     fig = Figure(figsize=(11, 4.2), constrained_layout=True)
     ax = fig.add_subplot()
     tt, yy = decimate(t, y * NM)
@@ -73,7 +74,7 @@ def run_figure(analysis: Analysis, title: str = '') -> Figure:
     noise = run.config.shared.encoder.effective[0] if run.config else 0.0
     if len(sp):
         inside = (sp.stamp_ns >= t0) & (sp.stamp_ns <= (int(stamp[-1]) if len(stamp) else 0))
-        st = (sp.stamp_ns[inside] - t0) * 1e-9
+        st = ns_to_s(sp.stamp_ns[inside] - t0)
         sv = sp.values[inside, 0] * NM
         order = np.argsort(st, kind='stable')
         st, sv = st[order], sv[order]
@@ -89,7 +90,7 @@ def run_figure(analysis: Analysis, title: str = '') -> Figure:
                                 label=f'encoder noise band (+-3 sigma = {3 * noise * NM:.1f} nm)')
     for s in analysis.steps:
         if s.segment == analysis.segments.index((begin, end)):
-            ax.axvline((s.time_ns - t0) * 1e-9, color=COLORS.get(s.controller, 'k'), lw=0.4,
+            ax.axvline(ns_to_s(s.time_ns - t0), color=COLORS.get(s.controller, 'k'), lw=0.4,
                        alpha=0.5)
     ax.set_xlabel('time [s]')
     ax.set_ylabel('position [nm]')
@@ -99,17 +100,17 @@ def run_figure(analysis: Analysis, title: str = '') -> Figure:
     return fig
 
 
-def _aligned(t_ns: np.ndarray, y: np.ndarray, step: AnalysedStep, span_ns: int
+def _aligned(t_ns: np.ndarray, y: np.ndarray, step: AnalyzedStep, span_ns: int
              ) -> Tuple[np.ndarray, np.ndarray]:
     i, j = np.searchsorted(t_ns, [step.time_ns, min(step.window_end_ns,
                                                     step.time_ns + span_ns)])
-    rel = (t_ns[i:j] - step.time_ns) * 1e-9
+    rel = ns_to_s(t_ns[i:j] - step.time_ns)
     y0 = step.metrics.initial_m if math.isfinite(step.metrics.initial_m) else (
         y[i] if j > i else 0.0)
     return rel, (y[i:j] - y0) * step.metrics.direction
 
 
-def _span(steps: Sequence[AnalysedStep]) -> int:
+def _span(steps: Sequence[AnalyzedStep]) -> int:
     windows = [s.window_end_ns - s.time_ns for s in steps]
     return int(np.median(windows)) if windows else 0
 
@@ -152,7 +153,7 @@ def overlay_figure(analysis: Analysis, title: str = '') -> Figure:
     return fig
 
 
-def _mean_response(analysis: Analysis, steps: Sequence[AnalysedStep], span_ns: int,
+def _mean_response(analysis: Analysis, steps: Sequence[AnalyzedStep], span_ns: int,
                    period_ns: int) -> Tuple[np.ndarray, np.ndarray]:
     n = max(1, span_ns // max(period_ns, 1))
     acc = np.zeros(n)
@@ -168,10 +169,10 @@ def _mean_response(analysis: Analysis, steps: Sequence[AnalysedStep], span_ns: i
         np.add.at(acc, idx[ok], dy[ok] / abs(s.size_m))
         np.add.at(cnt, idx[ok], 1)
     with np.errstate(invalid='ignore'):
-        return np.arange(n) * period_ns * 1e-9, acc / cnt
+        return ns_to_s(np.arange(n) * period_ns), acc / cnt
 
 
-def compare_figure(groups: Sequence[Tuple[str, Analysis, List[AnalysedStep]]],
+def compare_figure(groups: Sequence[Tuple[str, Analysis, List[AnalyzedStep]]],
                    title: str = '') -> Figure:
     """Mean normalised response and Delta-t of each (label, analysis, steps) group."""
     fig = Figure(figsize=(11, 4.2), constrained_layout=True)
@@ -216,7 +217,7 @@ def imc_figure(analysis: Analysis) -> Optional[Figure]:
     wanted = ('imc_estimate_n', 'imc_compensation_n', 'output_n')
     if len(cs) == 0 or not any(n in cs.names for n in wanted):
         return None
-    t = (cs.stamp_ns - cs.stamp_ns[0]) * 1e-9
+    t = ns_to_s(cs.stamp_ns - cs.stamp_ns[0])
     fig = Figure(figsize=(11, 6), constrained_layout=True)
     ax = fig.add_subplot(2, 1, 1)
     period = analysis.run.config.shared.dt_s if analysis.run.config else 5e-4
@@ -245,7 +246,7 @@ def imc_figure(analysis: Analysis) -> Optional[Figure]:
     return fig
 
 
-def timing_figure(timing: LoopTiming, period_s: Optional[float]) -> Figure:
+def timing_figure(timing: RecordedTiming, period_s: Optional[float]) -> Figure:
     """Histograms of the servo period (stamps and receive times) and the command latency."""
     fig = Figure(figsize=(11, 3.8), constrained_layout=True)
     ax, bx = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
@@ -271,8 +272,8 @@ def timing_figure(timing: LoopTiming, period_s: Optional[float]) -> Figure:
     return fig
 
 
-def figures(analysis: Analysis, timing: LoopTiming, title: str = '',
-            compare: Optional[Sequence[Tuple[str, Analysis, List[AnalysedStep]]]] = None
+def figures(analysis: Analysis, timing: RecordedTiming, title: str = '',
+            compare: Optional[Sequence[Tuple[str, Analysis, List[AnalyzedStep]]]] = None
             ) -> Dict[str, Figure]:
     """Return every figure of a report by file stem (``run``, ``steps``, ``imc``, ...)."""
     out: Dict[str, Figure] = {'run': run_figure(analysis, title)}

@@ -15,10 +15,9 @@ from friction_drive_axis.core.simulation.study import frictionless, with_control
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, StepWindow
 from friction_drive_axis.core.steps.plans import PlannedStep, StepPlan
 from friction_drive_axis.core.steps.report import StepReport
-from friction_drive_axis.timebase import ns_to_s
+from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 import numpy as np
 
-NS_PER_S = 1_000_000_000
 #: time of the first step of a nominal re-simulation (as ``simulate``'s default --start) [s]
 NOMINAL_START_S = 0.2
 

@@ -20,10 +20,9 @@ from friction_drive_axis.bag.reader import BagReader, Progress, TopicInfo
 from friction_drive_axis.bag.run_config import config_from_records
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.errors import BagError
+from friction_drive_axis.timebase import NS_PER_S
 import numpy as np
 import yaml
-
-NS_PER_S = 1_000_000_000
 
 
 @dataclass

@@ -19,19 +19,21 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 from friction_drive_axis import __version__
-from friction_drive_axis.analysis.step_table import fixed, metrics_table
-from friction_drive_axis.analysis.steps import AnalysedStep, Analysis
-from friction_drive_axis.analysis.timing import LoopTiming
+from friction_drive_axis.analysis.step_table import (fixed, metric_cells, metric_heads,
+                                                     metrics_table)
+from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep
+from friction_drive_axis.analysis.timing import RecordedTiming
+from friction_drive_axis.timebase import ns_to_s
 from matplotlib.figure import Figure
 
 STEP_COLUMNS = ('plan_id', 'step_id', 'kind', 'controller', 'time_s', 'window_end_s')
 
 
-def step_data(step: AnalysedStep) -> Dict[str, Any]:
+def step_data(step: AnalyzedStep) -> Dict[str, Any]:
     """Return one step as a flat mapping (metrics, then live metrics and mismatches)."""
     out: Dict[str, Any] = {'plan_id': step.plan_id, 'step_id': step.step_id, 'kind': step.kind,
-                           'controller': step.controller, 'time_s': step.time_ns * 1e-9,
-                           'window_end_s': step.window_end_ns * 1e-9}
+                           'controller': step.controller, 'time_s': ns_to_s(step.time_ns),
+                           'window_end_s': ns_to_s(step.window_end_ns)}
     out.update(step.metrics.as_dict())
     out['live'] = step.live.as_dict() if step.live is not None else None
     out['matches_live'] = (not step.mismatches()) if step.live is not None else None
@@ -44,7 +46,7 @@ def bag_data(analysis: Analysis) -> Dict[str, Any]:
     run = analysis.run
     meta = run.rosbag2_metadata
     js = run.joint_states
-    duration = float((js.stamp_ns.max() - js.stamp_ns.min()) * 1e-9) if len(js) else 0.0
+    duration = float(ns_to_s(js.stamp_ns.max() - js.stamp_ns.min())) if len(js) else 0.0
     return {
         'path': str(run.path), 'size_bytes': run.size_bytes, 'namespace': run.namespace,
         'topics': {name: {'type': t.type_name, 'count': t.count}
@@ -56,7 +58,7 @@ def bag_data(analysis: Analysis) -> Dict[str, Any]:
     }
 
 
-def report_data(analysis: Analysis, timing: LoopTiming,
+def report_data(analysis: Analysis, timing: RecordedTiming,
                 compare: Optional[Analysis] = None) -> Dict[str, Any]:
     """Return the whole report as a JSON-ready mapping."""
     out: Dict[str, Any] = {
@@ -80,7 +82,7 @@ def report_data(analysis: Analysis, timing: LoopTiming,
     return out
 
 
-def format_table(steps: Sequence[AnalysedStep]) -> str:
+def format_table(steps: Sequence[AnalyzedStep]) -> str:
     """Render the analyzed steps in nm and ms, one line each, compared with the live metrics."""
     return metrics_table(
         [s.metrics for s in steps], f'{"plan":>4} {"step":>4} {"ctrl":>7}',
@@ -165,7 +167,7 @@ def _num(x: Any, scale: float, digits: int) -> str:
     return f'{x * scale:.{digits}f}'
 
 
-def write_html(path: Path, analysis: Analysis, timing: LoopTiming, images: Dict[str, bytes],
+def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: Dict[str, bytes],
                compare: Optional[Analysis] = None) -> Path:
     """
     Write the self-contained HTML report; return its path.
@@ -216,18 +218,10 @@ def write_html(path: Path, analysis: Analysis, timing: LoopTiming, images: Dict[
     parts.append('<h2>Steps</h2>')
     rows = []
     for s in analysis.steps:
-        m = s.metrics
-        rows.append([s.plan_id, s.step_id, s.kind, s.controller, _num(m.size_m, 1e9, 1),
-                     _num(m.t10_s, 1e3, 1), _num(m.t50_s, 1e3, 1), _num(m.t90_s, 1e3, 1),
-                     _num(m.settling_time_s, 1e3, 1), _num(m.overshoot_m, 1e9, 2),
-                     _num(m.steady_state_error_mean_m, 1e9, 2),
-                     _num(m.steady_state_error_rms_m, 1e9, 2), _num(m.delay_s, 1e3, 1),
-                     'yes' if m.resolved else 'NO',
+        rows.append([s.plan_id, s.step_id, s.kind, s.controller, *metric_cells(s.metrics, False),
                      '-' if s.live is None else ('same' if not s.mismatches() else
                                                  'differs: ' + ', '.join(s.mismatches()))])
-    parts.append(_table(['plan', 'step', 'kind', 'controller', 'size [nm]', 't10 [ms]',
-                         't50 [ms]', 't90 [ms]', 'settling [ms]', 'overshoot [nm]',
-                         'ss error [nm]', 'ss RMS [nm]', 'delta-t [ms]', 'resolved',
+    parts.append(_table(['plan', 'step', 'kind', 'controller', *metric_heads(True),
                          'live metrics'], rows, left=4))
     parts.append('<h2>Loop timing</h2>')
     rows = [[name, s['count'], _num(s['p50_s'], 1e3, 4), _num(s['p99_s'], 1e3, 4),

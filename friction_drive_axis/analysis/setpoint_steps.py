@@ -21,9 +21,8 @@ from friction_drive_axis.core.steps.report import StepReport
 from friction_drive_axis.core.steps.windows import (HOLD_MEAN_S, SETTLE_CHECK_S,
                                                     settled_window_end_ns)
 from friction_drive_axis.nodes.sequencer.sequencer import StepSequencer
-from friction_drive_axis.timebase import ns_to_s
+from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 
-NS_PER_S = 1_000_000_000
 #: set-points that differ from a configured step size by less than this are that size [m]
 SIZE_SNAP_M = 1e-15
 #: the first step of a time base is the configured size when within this fraction of it

@@ -31,16 +31,16 @@ from friction_drive_axis.core.simulation.study import CONTROLLERS
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, summarize
 from friction_drive_axis.core.steps.report import StepReport, windows_of
 from friction_drive_axis.errors import BagError
+from friction_drive_axis.timebase import NS_PER_S
 import numpy as np
 
-NS_PER_S = 1_000_000_000
 #: metric fields that the live and recomputed values are compared on
 COMPARED_FIELDS = tuple(f.name for f in fields(StepMetrics)
                         if f.name not in ('index', 'delay_s'))
 
 
 @dataclass(frozen=True)
-class AnalysedStep:
+class AnalyzedStep:
     """One step: what was commanded, its window, the recomputed and the live metrics."""
 
     plan_id: int
@@ -78,13 +78,13 @@ class Analysis:
 
     run: RecordedRun
     source: str
-    steps: List[AnalysedStep]
+    steps: List[AnalyzedStep]
     segments: List[Tuple[int, int]]
     notes: List[str] = field(default_factory=list)
 
-    def by_controller(self) -> Dict[str, List[AnalysedStep]]:
+    def by_controller(self) -> Dict[str, List[AnalyzedStep]]:
         """Return the steps per controller, in step order."""
-        out: Dict[str, List[AnalysedStep]] = {}
+        out: Dict[str, List[AnalyzedStep]] = {}
         for s in self.steps:
             out.setdefault(s.controller, []).append(s)
         return out
@@ -137,7 +137,7 @@ def analyze_run(run: RecordedRun, ignore_events: bool = False, nominal: bool = T
     else:
         plans = plans_from_setpoints(run, config, signals, notes)
         source = 'setpoints'
-    steps: List[AnalysedStep] = []
+    steps: List[AnalyzedStep] = []
     cache: Dict[tuple, List[StepMetrics]] = {}
     changes = relevant_changes(run.namespace, run.parameter_changes)
     for seg, reports in plans:
@@ -160,7 +160,7 @@ def analyze_run(run: RecordedRun, ignore_events: bool = False, nominal: bool = T
                                 plan_config.shared.encoder.effective[0], reference)
         for report, m in zip(sorted(reports, key=lambda r: r.step_id), metrics):
             live = report.metrics if use_events else None
-            steps.append(AnalysedStep(report.plan_id, report.step_id, report.kind, controller,
+            steps.append(AnalyzedStep(report.plan_id, report.step_id, report.kind, controller,
                                       report.command_stamp_ns, report.window_end_ns,
                                       report.size_m, report.target_m, m, live, seg))
     return Analysis(run, source, steps, bounds, notes)

@@ -14,13 +14,12 @@ import math
 from typing import Dict
 
 from friction_drive_axis.analysis.recorded import RecordedRun
+from friction_drive_axis.timebase import NS_PER_S
 import numpy as np
-
-NS_PER_S = 1_000_000_000
 
 
 @dataclass(frozen=True)
-class LoopTiming:
+class RecordedTiming:
     """Per-sample durations [s] of a run (empty arrays when the topics are missing)."""
 
     period_stamp_s: np.ndarray
@@ -45,7 +44,7 @@ class LoopTiming:
                 'command_latency': self.stats(self.latency_s)}
 
 
-def loop_timing(run: RecordedRun) -> LoopTiming:
+def loop_timing(run: RecordedRun) -> RecordedTiming:
     """Compute the loop timing of a recorded run (negative steps, i.e. restarts, dropped)."""
     js, jc = run.joint_states, run.joint_command
     d_stamp = np.diff(js.stamp_ns)
@@ -58,4 +57,4 @@ def loop_timing(run: RecordedRun) -> LoopTiming:
         _, i, j = np.intersect1d(js.stamp_ns, jc.stamp_ns, assume_unique=False,
                                  return_indices=True)
         latency = (jc.log_ns[j] - js.log_ns[i]) / NS_PER_S
-    return LoopTiming(period_stamp, period_log, latency)
+    return RecordedTiming(period_stamp, period_log, latency)

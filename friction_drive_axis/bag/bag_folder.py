@@ -25,10 +25,10 @@ from friction_drive_axis.bag.message_definitions import MessageDefinitions
 from friction_drive_axis.bag.metadata_yaml import (bag_metadata_tree, dump_metadata_yaml,
                                                    FileRecord, QosProfile, TopicRecord)
 from friction_drive_axis.core.config.recorder import RecorderConfig
+from friction_drive_axis.timebase import NS_PER_S
 
 _STAMP_LE = struct.Struct('<iI')
 _STAMP_BE = struct.Struct('>iI')
-NS_PER_S = 1_000_000_000
 METADATA_FILE = 'metadata.yaml'
 
 

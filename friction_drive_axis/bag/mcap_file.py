@@ -18,6 +18,7 @@ from typing import BinaryIO, Dict, Mapping, Optional, Sequence
 from friction_drive_axis import __version__
 from friction_drive_axis.bag.message_definitions import MessageDefinitions
 from friction_drive_axis.bag.metadata_yaml import dump_offered_qos_profiles, dump_yaml, QosProfile
+from friction_drive_axis.core.config.recorder import COMPRESSIONS
 from mcap import __version__ as MCAP_VERSION
 from mcap.writer import CompressionType, Writer
 
@@ -26,8 +27,7 @@ SCHEMA_ENCODING = 'ros2msg'
 MESSAGE_ENCODING = 'cdr'
 ROSBAG2_METADATA = 'rosbag2'
 LIBRARY = f'friction_drive_axis {__version__}; mcap-python {MCAP_VERSION}'
-COMPRESSION = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
-               'lz4': CompressionType.LZ4}
+COMPRESSION = {name: CompressionType[name.upper()] for name in COMPRESSIONS}
 
 
 class BagFileWriter:

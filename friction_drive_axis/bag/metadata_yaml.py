@@ -17,13 +17,13 @@ import json
 import re
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
+from friction_drive_axis.timebase import NS_PER_S
 import yaml
 
 #: rosbag2 metadata version written (Jazzy)
 METADATA_VERSION = 9
 #: rmw's infinite duration (RMW_DURATION_INFINITE), in nanoseconds
 INFINITE_NS = 9223372036854775807
-NS_PER_S = 1_000_000_000
 
 HISTORY = ('system_default', 'keep_last', 'keep_all', 'unknown')
 RELIABILITY = ('system_default', 'reliable', 'best_effort', 'unknown', 'best_available')

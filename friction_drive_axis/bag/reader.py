@@ -8,7 +8,7 @@ raises :class:`~friction_drive_axis.errors.BagError` with one sentence.
 
 Records are parsed with the ``mcap`` package; inside chunks the hot Message records are sliced
 with ``struct`` (2-5x faster than building a record object per message). Payloads are decoded on
-request: ``sensor_msgs/msg/JointState`` by :mod:`friction_drive_axis.bag.cdr` (a fast path
+request: ``sensor_msgs/msg/JointState`` by :mod:`friction_drive_axis.cdr` (a fast path
 checked against mcap_ros2 in the tests), every other type by ``mcap_ros2``'s decoder.
 """
 

@@ -84,11 +84,11 @@ def campaign_config(base: AxisConfig, out_dir: Path, bag_name: str) -> AxisConfi
     return with_overrides(base, {
         'shared.clock_mode': 'lockstep',
         'driver.backend': 'sim',
-        # lockstep sim time stops while a process is descheduled: a 2-core host can stall one
+        # lockstep sim time stops while a process is descheduled: a loaded host can stall one
         # for more than the default 0.1 s, which would (correctly) fault a real axis
         'driver.watchdog_timeout_s': max(base.driver.watchdog_timeout_s, 1.0),
         # tick 0 waits for the controller, the sequencer and the recorder: discovery can take
-        # seconds here, and a recorder matched late misses the first plan's samples
+        # seconds, and a recorder matched late misses the first plan's samples
         'driver.start_subscribers': max(base.driver.start_subscribers, 3),
         'recorder.output_dir': str(out_dir),
         'recorder.bag_name': bag_name,

@@ -13,7 +13,7 @@ from friction_drive_axis.hardware.backend import AxisBackend
 
 class SimBackend(AxisBackend):
     """
-    The friction-drive plant of plant_model.md, one servo period per command.
+    The friction-drive plant (``doc/plant_model.md``), one servo period per command.
 
     :param shared: servo rate, DAC, encoder.
     :param driver: force limit, watchdog and ``plant.*``.

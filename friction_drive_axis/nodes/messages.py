@@ -1,23 +1,19 @@
 """
-Conversions between the axis messages and plain numbers (SI units, integer nanoseconds).
+The messages the nodes build with rclpy's classes: set-points, diagnostics, stamps.
 
 Stamps are integer nanoseconds everywhere in the package: lockstep tick k is stamped exactly
-``k * period_ns``, and these helpers never round through a float. The builders return message
-objects that the nodes reuse from tick to tick (rclpy serialises on ``publish``), which keeps
-the per-tick cost low.
+``k * period_ns``, and these helpers never round through a float. The per-tick topics do not go
+through here: they are serialized by :mod:`friction_drive_axis.cdr`.
 """
 
 import math
-from typing import Optional, Sequence, Tuple
+from typing import Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from friction_drive_axis.errors import CommandRejectedError
-from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
-from rosgraph_msgs.msg import Clock
+from friction_drive_axis.timebase import NS_PER_S
 from sensor_msgs.msg import JointState
-
-NS_PER_S = 1_000_000_000
 
 
 def stamp_to_ns(stamp: Time) -> int:
@@ -31,64 +27,6 @@ def set_stamp(stamp: Time, t_ns: int) -> Time:
     stamp.sec = sec
     stamp.nanosec = nanosec
     return stamp
-
-
-def ns_to_stamp(t_ns: int) -> Time:
-    """Return a new ``builtin_interfaces/Time`` for integer nanoseconds."""
-    return set_stamp(Time(), t_ns)
-
-
-# -- joint_states ---------------------------------------------------------------------------------
-def joint_state(joint_name: str) -> JointState:
-    """Return a JointState for one joint, to be filled by :func:`fill_joint_state`."""
-    msg = JointState()
-    msg.name = [joint_name]
-    return msg
-
-
-def fill_joint_state(msg: JointState, t_ns: int, position_m: float, velocity_m_s: float,
-                     effort_n: float) -> JointState:
-    """Set stamp, position [m], velocity [m/s] and effort (applied force) [N] of one joint."""
-    set_stamp(msg.header.stamp, t_ns)
-    msg.position = [position_m]
-    msg.velocity = [velocity_m_s]
-    msg.effort = [effort_n]
-    return msg
-
-
-def read_joint_state(msg: JointState) -> Tuple[int, float]:
-    """
-    Return ``(stamp_ns, position_m)`` of a joint_states sample.
-
-    :raises CommandRejectedError: when the message carries no position.
-    """
-    if not msg.position:
-        raise CommandRejectedError('joint_states sample without a position')
-    return stamp_to_ns(msg.header.stamp), msg.position[0]
-
-
-# -- joint_command --------------------------------------------------------------------------------
-def joint_command(joint_name: str) -> JointState:
-    """Return a JointState for a force command, to be filled by :func:`fill_command`."""
-    return joint_state(joint_name)
-
-
-def fill_command(msg: JointState, t_ns: int, force_n: float) -> JointState:
-    """Set the stamp (of the sample answered) and the force command [N] (effort)."""
-    set_stamp(msg.header.stamp, t_ns)
-    msg.effort = [force_n]
-    return msg
-
-
-def read_command(msg: JointState) -> Tuple[int, float]:
-    """
-    Return ``(stamp_ns, force_n)`` of a joint_command.
-
-    :raises CommandRejectedError: when the message carries no effort.
-    """
-    if not msg.effort:
-        raise CommandRejectedError('joint_command without an effort')
-    return stamp_to_ns(msg.header.stamp), msg.effort[0]
 
 
 # -- setpoint -------------------------------------------------------------------------------------
@@ -119,29 +57,6 @@ def read_setpoint(msg: JointState) -> Tuple[int, float]:
     if not math.isfinite(target):
         raise CommandRejectedError(f'setpoint target must be finite, got {target!r}')
     return stamp_to_ns(msg.header.stamp), target
-
-
-# -- controller_state -----------------------------------------------------------------------------
-def controller_state() -> JointState:
-    """Return a controller_state record (names = CONTROLLER_STATE_FIELDS)."""
-    msg = JointState()
-    msg.name = list(CONTROLLER_STATE_FIELDS)
-    return msg
-
-
-def fill_controller_state(msg: JointState, t_ns: int, values: Sequence[float]) -> JointState:
-    """Set the stamp and the values (in CONTROLLER_STATE_FIELDS order) of a record."""
-    set_stamp(msg.header.stamp, t_ns)
-    msg.position = list(values)
-    return msg
-
-
-# -- /clock ---------------------------------------------------------------------------------------
-def clock(t_ns: int, msg: Optional[Clock] = None) -> Clock:
-    """Return (or fill) a ``rosgraph_msgs/Clock`` at ``t_ns``."""
-    msg = Clock() if msg is None else msg
-    set_stamp(msg.clock, t_ns)
-    return msg
 
 
 # -- /diagnostics ---------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ Why these choices (2 kHz servo loop, Fast DDS):
   a reader has not acknowledged once its history is full, so the depth is how long a reader may
   stall without losing samples: a keep-last-10 queue loses them after 5 ms; the loop partner is
   covered by the watchdog and the stale timeout anyway, but the sequencer and a recorder must
-  see every sample of a step window on a loaded host (seen: 0.3-0.8 s stalls on this 2-core VM).
+  see every sample of a step window on a loaded host (0.3-0.8 s stalls are seen on 2 cores).
   Keep-all is not used on the writer side: a reliable keep-all writer *blocks* when a reader
   stops acknowledging, which would stall the driver's servo cycle on a dead subscriber. In
   lockstep only one sample is in flight per tick for the loop partner, so the depth costs

@@ -3,7 +3,7 @@ Running a node: spinning it on the EventsExecutor without its traps, and cleanin
 
 ``rclpy.experimental.EventsExecutor`` costs ~5x less CPU per callback than the
 SingleThreadedExecutor and has far smaller timer maxima, which the 2 kHz loop needs. Its traps
-(see ros_on_this_machine.md): ``spin()`` without a timeout can busy-loop and ignore SIGTERM, and
+with the rclpy Jazzy wheels: ``spin()`` without a timeout can busy-loop and ignore SIGTERM, and
 the process segfaults at exit with the SHM transport unless ``executor.shutdown()`` runs first.
 :func:`spin_events` avoids both: it spins in slices of at most ``slice_s`` from a loop that
 checks ``rclpy.ok()``, and always shuts the executor down before :func:`run_node` destroys the

@@ -9,7 +9,7 @@ from friction_drive_axis.errors import ConfigurationError
 
 @dataclass(frozen=True)
 class PidConfig(Section):
-    """PID on position with force output (2 kHz design, doc/plant_model.md section 5)."""
+    """PID on position with force output (2 kHz design, ``doc/plant_model.md`` section 5)."""
 
     kp_n_per_m: float = param(2.36e5, 'Proportional gain', unit='N/m', low=0.0, high=1e10)
     ki_n_per_m_s: float = param(4.45e6, 'Integral gain', unit='N/(m s)', low=0.0, high=1e13)

@@ -13,7 +13,7 @@ from friction_drive_axis.errors import ConfigurationError
 
 @dataclass(frozen=True)
 class FrictionConfig(Section):
-    """Pre-rolling friction at the contact (Dahl model, doc/plant_model.md, section 2)."""
+    """Pre-rolling friction at the contact (Dahl model, ``doc/plant_model.md`` section 2)."""
 
     model: str = param('dahl', 'Pre-rolling friction model', choices=('dahl', 'none'))
     rolling_resistance_n: float = param(2.0, 'Rolling resistance F_r (Dahl saturation force)',
@@ -33,7 +33,7 @@ class LoadConfig(Section):
 
 @dataclass(frozen=True)
 class PlantConfig(Section):
-    """The simulated two-mass friction drive (doc/plant_model.md, sections 2-4)."""
+    """The simulated two-mass friction drive (``doc/plant_model.md`` sections 2-4)."""
 
     carriage_mass_kg: float = param(10.0, 'Carriage + traction bar mass M', unit='kg',
                                     low=1e-3, high=1e4)

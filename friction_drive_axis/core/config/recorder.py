@@ -5,21 +5,17 @@ The recorder writes one bag folder per recording (``output_dir/<bag_name>/``) ho
 ``.mcap`` files (split by size or duration) and a ``metadata.yaml``, the layout of
 ``ros2 bag record -s mcap``. Writer settings (chunk size, compression, split limits, names) take
 effect at the next file; ``flush_interval_s`` at once.
-
-The topic names are the package's interface (``friction_drive_axis.interface``), written out
-here because the core does not import the interface module (a test keeps the two equal).
 """
 
 from dataclasses import dataclass
 
 from friction_drive_axis.core.config.schema import param, Section, StrTuple
 from friction_drive_axis.errors import ConfigurationError
+from friction_drive_axis.interface import RECORDED_TOPICS
 
 #: everything the axis publishes (relative names resolve in the recorder's namespace)
-DEFAULT_TOPICS = StrTuple(('joint_states', 'joint_command', 'setpoint', 'controller_state',
-                           'enabled', 'step_events', '/diagnostics', '/clock',
-                           '/parameter_events'))
-
+DEFAULT_TOPICS = StrTuple(RECORDED_TOPICS)
+#: the chunk compressions of MCAP (the writer maps each name to mcap's CompressionType)
 COMPRESSIONS = ('none', 'zstd', 'lz4')
 
 

@@ -1,7 +1,7 @@
 """
 The paper's Internal Model Control compensator: an acceleration-level disturbance observer.
 
-At sample n (plant_model.md section 5, each detail matters):
+At sample n (``doc/plant_model.md``, section 5; each detail matters):
 
 * ``a_pred = (u[n-1] + u[n-2]) / (2 M_eq)`` from the forces that *acted* over the last two
   periods. For a rigid mass under zero-order hold this equals the encoder's double difference

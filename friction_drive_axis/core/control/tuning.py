@@ -1,8 +1,8 @@
 """
 PID gain sets per servo rate and the loop margins they give on the rigid plant.
 
-The gains (plant_model.md section 5) place a ~45 Hz crossover with ~53.6 deg phase margin on
-``1 / (M_eq s^2)`` behind the current loop and a zero-order hold, for the PID exactly as
+The gains (``doc/plant_model.md``, section 5) place a ~45 Hz crossover with ~53.6 deg phase
+margin on ``1 / (M_eq s^2)`` behind the current loop and a zero-order hold, for the PID exactly as
 :class:`~friction_drive_axis.core.control.pid.Pid` discretises it (forward-Euler integrator,
 backward-Euler filtered derivative). One extra sample of transport delay (the realtime clock
 mode) costs 8 deg at 2 kHz, 3 deg at 5 kHz and 2 deg at 10 kHz; :func:`loop_margins` computes it.

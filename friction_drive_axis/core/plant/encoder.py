@@ -1,9 +1,9 @@
 """
 Linear encoder: seeded Gaussian noise on the true position, then quantisation to counts.
 
-``y[k] = q * round((x(k Ts) + n_k) / q)``, ``n_k ~ N(0, sigma)`` (plant_model.md section 2). One
-draw per tick from one generator that is never reseeded; draws are taken from the generator in
-blocks, which yields exactly the same sequence as drawing one at a time.
+``y[k] = q * round((x(k Ts) + n_k) / q)``, ``n_k ~ N(0, sigma)`` (``doc/plant_model.md``,
+section 2). One draw per tick from one generator that is never reseeded; draws are taken from
+the generator in blocks, which yields exactly the same sequence as drawing one at a time.
 """
 
 from typing import Iterator, Optional

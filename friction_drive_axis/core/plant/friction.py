@@ -66,7 +66,8 @@ class DahlFriction(FrictionModel):
     * n = 1: ``w <- w exp(-sigma0 |dx| / F_r)``,
     * n != 1: ``w <- (w^(1-n) + (n-1) sigma0 |dx| / F_r)^(1/(1-n))``,
 
-    exact for a monotone increment and stable for any increment size (plant_model.md section 4).
+    exact for a monotone increment and stable for any increment size (``doc/plant_model.md``,
+    section 4).
 
     :param rolling_resistance_n: F_r.
     :param initial_stiffness_n_per_m: sigma0.

@@ -1,5 +1,5 @@
 """
-The simulated friction-drive axis (plant_model.md sections 2-4).
+The simulated friction-drive axis (``doc/plant_model.md``, sections 2-4).
 
 Two masses joined by the tangential contact (stiffness K_T, damping c_T): the rotor referred to
 the roller surface (m1 = J / r^2, driven by kf * i) and the carriage (M, viscous drag c_v,

@@ -16,9 +16,7 @@ from typing import List, Mapping, Optional, Sequence, Tuple
 
 from friction_drive_axis.core.steps.metrics import StepMetrics, StepWindow
 from friction_drive_axis.interface import STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS
-from friction_drive_axis.timebase import ns_to_s
-
-NS_PER_S = 1_000_000_000
+from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 
 
 @dataclass(frozen=True)

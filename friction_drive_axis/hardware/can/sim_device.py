@@ -33,6 +33,7 @@ import can
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.hardware.can.bus_link import BusWrapper
 from friction_drive_axis.hardware.can.codec import AxisIoCodec, FrameError
+from friction_drive_axis.timebase import ns_to_s
 
 
 class SimulatedCanDevice:
@@ -173,7 +174,7 @@ class SimulatedCanDevice:
 
     def _run_free(self) -> None:
         bus = self.bus
-        period_s = self.period_ns * 1e-9
+        period_s = ns_to_s(self.period_ns)
         deadline = time.monotonic()
         while not self._stop.is_set():
             self._send_sample()
@@ -239,7 +240,7 @@ class SimulatedCanDevice:
 
     def _timestamp(self) -> int:
         if self.mode == 'lockstep':
-            t_s = self.plant.tick * self.period_ns * 1e-9
+            t_s = ns_to_s(self.plant.tick * self.period_ns)
         else:
             t_s = time.monotonic() - self._t0
         return round(t_s / self.codec.timestamp_lsb_s)

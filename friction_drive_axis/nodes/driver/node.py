@@ -16,7 +16,7 @@ joint_command publisher, a subscriber of ``enabled``, ``start_subscribers`` join
 subscribers (the controller, plus a recorder or a test that must see t = 0) and every discovered
 joint_states subscriber - and the match has been stable for :data:`DISCOVERY_SETTLE_S`. Sim time
 does not run before tick 0, so waiting costs nothing. (Discovery between a new process and one
-that started earlier takes up to one Fast DDS announcement period, ~3 s, here: without
+that started earlier can take one Fast DDS announcement period, ~3 s: without
 ``start_subscribers`` an earlier reader could miss the first ticks.)
 """
 

@@ -5,7 +5,7 @@ The driver node only wires timers, the joint_command subscription and its servic
 object, and publishes what it hands back, so the tick logic is unit-tested without a ROS graph.
 Times are handed in (``now_s``: monotonic wall time); stamps are integer nanoseconds.
 
-Clock modes (issue 4):
+Clock modes:
 
 * **lockstep** - tick k is stamped ``t_k = k * period_ns``. While the backend is enabled the loop
   *waits*: state k is published, the command stamped t_k is applied for one period

@@ -41,6 +41,7 @@ from friction_drive_axis.nodes.qos import DIAGNOSTICS_QOS
 from friction_drive_axis.nodes.recorder.bag_recorder import (BagRecorder, gap_text,
                                                              offered_profile, PER_TICK_TOPICS)
 from friction_drive_axis.nodes.spin import spin_node
+from friction_drive_axis.timebase import ns_to_s
 from rcl_interfaces.msg import ListParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
@@ -189,7 +190,7 @@ class McapRecorderNode(ClosingNode):
 
     def _capture_parameters(self) -> None:
         ns = self.get_namespace()
-        now = self._steady.now().nanoseconds * 1e-9
+        now = ns_to_s(self._steady.now().nanoseconds)
         for name, namespace in self.get_node_names_and_namespaces():
             if namespace != ns or name.startswith('_'):
                 continue

@@ -19,11 +19,11 @@ Thin glue around the ROS-free
 
 Threads: the joint_states subscription lives on a hidden companion node (``_<name>_feed``) spun
 by an EventsExecutor in the main thread, because the sequencer must take every one of 2-3.5 k
-samples/s and rclpy's Python executors cost 4-13x more CPU per message (measured here:
-EventsExecutor 75 us, SingleThreadedExecutor 290 us with losses, MultiThreadedExecutor 990 us);
-the samples are taken as raw CDR and decoded by ``joint_state_cdr`` (a few us instead of rclpy's
-~40 us deserialisation). The node itself (services, parameters, timers) runs on a
-MultiThreadedExecutor in a second thread, so a waiting ``~/step_forward`` never holds up
+samples/s and rclpy's other Python executors cost 4-13x more CPU per message (EventsExecutor
+~75 us, SingleThreadedExecutor ~290 us with losses, MultiThreadedExecutor ~990 us, on a 2-vCPU
+VM); the samples are taken as raw CDR and decoded by :mod:`friction_drive_axis.cdr` (a few us
+instead of rclpy's ~40 us deserialisation). The node itself (services, parameters, timers) runs
+on a MultiThreadedExecutor in a second thread, so a waiting ``~/step_forward`` never holds up
 samples, ``~/abort`` or parameter calls. One lock serialises every call into the core.
 """
 
@@ -210,7 +210,7 @@ class StepSequencerNode(Node):
         """
         Wait until a sample arrived and a controller listens to ``setpoint``.
 
-        Discovery between processes takes up to a few seconds here: a set-point published
+        Discovery between processes can take a few seconds: a set-point published
         before the controller matched would reach it late (transient-local history), after its
         effective time. False when no controller subscribed within ``timeout_s``; a missing
         sample is left to the core, which rejects with its own reason.
@@ -221,8 +221,8 @@ class StepSequencerNode(Node):
             if time.monotonic() > deadline:
                 return False
             time.sleep(0.02)
-        # that count is this writer's view; the controller's reader may match it later (seen
-        # here: 0.8 s, so the first set-point arrived late). A parameter call the controller
+        # that count is this writer's view; the controller's reader may match it later (seen:
+        # 0.8 s, so the first set-point arrived late). A parameter call the controller
         # answers proves its side of discovery: it learnt this node's request writer, which
         # was announced after the setpoint writer (created first), so it knows that one too.
         while not self._controller_answered and not self._answer_wait_over:
