@@ -4,7 +4,9 @@ Bench: how fast a bag is read and decoded, against rosbags on the same file.
 Writes a bag of a simulated lockstep run (``--seconds`` of 2 kHz: joint_states, joint_command,
 controller_state and /clock per tick, set-points and step events) and times, on the same file:
 
-* the raw pass of :class:`~friction_drive_axis.bag.reader.BagReader` (records, no decoding);
+* the raw pass of :class:`~friction_drive_axis.bag.reader.BagReader` (records, no decoding),
+  against mcap's StreamReader parsing every record inside the chunks itself (what the reader's
+  in-chunk slicer replaces);
 * BagReader + decoding every message (JointState fast path, mcap_ros2 for the others);
 * ``load_run`` (the axis topics into arrays) and the whole ``analyze_bag --json`` (with the
   frictionless re-simulation);
@@ -22,15 +24,20 @@ import sys
 import tempfile
 import time
 
-from friction_drive_axis.analysis.recorded import load_run
-from friction_drive_axis.bag.reader import BagReader
-from friction_drive_axis.cli import analyze_bag
-from friction_drive_axis.cli.common import load_config
-from friction_drive_axis.core.steps.plans import make_plan, step_sizes
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-from rosbags.highlevel import AnyReader
-from simulated_bag import write_simulated_bag
+TEST_DIR = Path(__file__).resolve().parent.parent / 'test'
+sys.path.insert(0, str(TEST_DIR))  # the simulated bag writer is test scaffolding
+
+from friction_drive_axis.analysis.recorded import load_run  # noqa: E402
+from friction_drive_axis.bag.reader import BagReader  # noqa: E402
+from friction_drive_axis.cli import analyze_bag  # noqa: E402
+from friction_drive_axis.cli.common import load_config  # noqa: E402
+from friction_drive_axis.core.steps.plans import make_plan, step_sizes  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from mcap.records import Message  # noqa: E402
+from mcap.stream_reader import StreamReader  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+from rosbags.highlevel import AnyReader  # noqa: E402
+from simulated_bag import write_simulated_bag  # noqa: E402
 
 
 def timed(label: str, count: int, fn) -> float:
@@ -67,6 +74,10 @@ def main() -> int:
             with BagReader(mcap) as reader:
                 return sum(1 for _ in reader.messages())
 
+        def mcap_stream_raw():
+            with open(mcap, 'rb') as stream:
+                return sum(1 for r in StreamReader(stream).records if isinstance(r, Message))
+
         def ours_decoded():
             with BagReader(mcap) as reader:
                 n = 0
@@ -97,7 +108,10 @@ def main() -> int:
                 assert analyze_bag.main([str(bag), '--json']) == 0
             return count
 
-        timed('BagReader, records only', count, ours_raw)
+        sliced = timed('BagReader, records only (in-chunk slicer)', count, ours_raw)
+        parsed = timed('mcap StreamReader, records only (mcap parses the chunks)', count,
+                       mcap_stream_raw)
+        print(f'in-chunk slicer / mcap record parsing: {sliced / parsed:.2f}x')
         ours = timed('BagReader + decode all (JointState fast path)', count, ours_decoded)
         timed('load_run (axis topics into arrays)', count, lambda: (load_run(bag), count)[1])
         timed('analyze_bag --json (incl. frictionless re-simulation)', count, analyze)

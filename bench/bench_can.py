@@ -20,6 +20,7 @@ from friction_drive_axis.core.config.schema import from_flat
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.hardware.can.backend import CanBackend
 from friction_drive_axis.hardware.can.codec import AxisIoCodec
+from friction_drive_axis.hardware.can.crc import crc8_sae_j1850
 from friction_drive_axis.hardware.sim_backend import SimBackend
 
 
@@ -58,6 +59,19 @@ def codec_us(n: int = 20000) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
+def crc_us(n: int = 20000) -> tuple:
+    """Return the CRC-8 of one 8-byte frame in us: ours (table) and crccheck's."""
+    from crccheck.crc import Crc8SaeJ1850
+    frame = bytes(range(8))
+    out = []
+    for fn in (crc8_sae_j1850, Crc8SaeJ1850.calc):
+        start = time.perf_counter()
+        for _ in range(n):
+            fn(frame)
+        out.append((time.perf_counter() - start) / n * 1e6)
+    return tuple(out)
+
+
 def quantile(values: List[float], q: float) -> float:
     """Return the q-quantile of ``values`` (nearest rank)."""
     s = sorted(values)
@@ -92,6 +106,9 @@ def main(argv=None) -> int:
               f'{quantile(t, 0.5) * 1e6:7.1f} / {quantile(t, 0.99) * 1e6:7.1f} / '
               f'{max(t) * 1e6:8.1f}')
     print(f'codec alone (command + feedback, encode + decode): {codec_us():.1f} us')
+    ours, theirs = crc_us()
+    print(f'CRC-8 SAE J1850 of one frame: {ours:.2f} us (table), {theirs:.2f} us (crccheck), '
+          f'{theirs / ours:.1f}x')
     return 0
 
 

@@ -20,7 +20,7 @@ messages. The tests compare the bytes with rclpy's serialiser and mcap_ros2's de
 import struct
 from typing import NamedTuple, Optional, Sequence, Tuple
 
-from friction_drive_axis.errors import CommandRejectedError
+from friction_drive_axis.errors import MessageError
 from friction_drive_axis.timebase import NS_PER_S
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -160,7 +160,7 @@ class JointStateDecoder:
         """
         Decode one message.
 
-        :raises CommandRejectedError: for a buffer that is too short or not CDR.
+        :raises MessageError: for a buffer that is too short or not CDR.
         """
         layout = self._layout
         if layout is not None and data[12:12 + len(self._prefix)] == self._prefix \
@@ -177,7 +177,7 @@ class JointStateDecoder:
 
     def _slow(self, data: bytes) -> JointStateData:
         if len(data) < 16 or data[0] != 0:
-            raise CommandRejectedError('not a CDR-encoded JointState')
+            raise MessageError('not a CDR-encoded JointState')
         order = '<' if data[1] & 1 else '>'
         u32 = _U32[order]
         try:
@@ -209,7 +209,7 @@ class JointStateDecoder:
                 else:
                     arrays.append(())
         except struct.error as err:
-            raise CommandRejectedError(f'truncated JointState: {err}') from None
+            raise MessageError(f'truncated JointState: {err}') from None
         self._prefix = data[12:prefix_end]
         self._layout = struct.Struct(fmt)
         self._counts = tuple(len(a) for a in arrays)
@@ -232,11 +232,11 @@ def decode_first(data: bytes, field: int) -> Tuple[int, Optional[float]]:
     ``field``: 0 = position, 1 = velocity, 2 = effort; the value is None when that array is
     empty. The per-tick fast path: names are skipped, not decoded.
 
-    :raises CommandRejectedError: not plain CDR, or truncated.
+    :raises MessageError: not plain CDR, or truncated.
     """
     endian = _ENDIAN.get(data[:2])
     if endian is None:
-        raise CommandRejectedError(f'unsupported CDR encapsulation {bytes(data[:4]).hex()}')
+        raise MessageError(f'unsupported CDR encapsulation {bytes(data[:4]).hex()}')
     u32 = _U32[endian].unpack_from
     try:
         sec, nanosec = _STAMP[endian].unpack_from(data, 4)
@@ -257,5 +257,5 @@ def decode_first(data: bytes, field: int) -> Tuple[int, Optional[float]]:
                     return sec * NS_PER_S + nanosec, _F64[endian](data, offset)[0]
                 offset += 8 * count
     except struct.error as err:
-        raise CommandRejectedError(f'malformed JointState: {err}') from None
+        raise MessageError(f'malformed JointState: {err}') from None
     return sec * NS_PER_S + nanosec, None

@@ -2,7 +2,8 @@
 One exception tree for the whole package.
 
 Every class mixes in the builtin it refines, so callers that only know Python's exceptions
-(``ValueError``, ``TimeoutError``) still catch ours. Backends wrap their transport errors at the
+(``ValueError``, ``TimeoutError``) still catch ours. A leaf of the package: it imports nothing
+from it. Backends wrap their transport errors at the
 boundary with ``raise BackendError(...) from err``.
 """
 
@@ -31,6 +32,10 @@ class ConfigurationError(AxisError, ValueError):
 
 class CommandRejectedError(AxisError, ValueError):
     """A motion command was refused before anything moved (limits, busy, non-finite)."""
+
+
+class MessageError(AxisError, ValueError):
+    """A serialized message is malformed: not CDR, truncated, or missing a field."""
 
 
 class BackendError(AxisError, RuntimeError):

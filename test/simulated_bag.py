@@ -8,11 +8,13 @@ signals (P, I, D and feed-forward terms are not kept by the simulation and are `
 metrics the sequencer computes (:func:`~friction_drive_axis.core.steps.report.step_event_values`)
 and the configuration records. Receive times are the stamps plus a fixed latency.
 
-For analysis tests, benchmarks and for trying ``analyze_bag`` / Foxglove without a ROS graph.
+For analysis tests, benchmarks and for trying ``analyze_bag`` / Foxglove without a ROS graph
+(the messages are serialized by the package's CDR codec and rclpy's serializer; no node runs).
 """
 
+from dataclasses import replace
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import List, Optional
 
 from friction_drive_axis import interface
 from friction_drive_axis.bag.bag_folder import Recording
@@ -21,7 +23,7 @@ from friction_drive_axis.bag.metadata_yaml import QosProfile
 from friction_drive_axis.bag.run_config import (CONFIG_RECORD, config_record,
                                                 effective_params_tree, PARAMS_FILE_RECORD,
                                                 params_file_record)
-from friction_drive_axis.cdr import encode_joint_state
+from friction_drive_axis.cdr import encode_clock, encode_joint_state
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import to_params_tree, with_overrides
 from friction_drive_axis.core.config.recorder import RecorderConfig
@@ -30,37 +32,20 @@ from friction_drive_axis.core.simulation.study import with_controller
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepWindow
 from friction_drive_axis.core.steps.plans import StepPlan
 from friction_drive_axis.core.steps.report import step_event_values, StepReport
+from friction_drive_axis.core.steps.windows import lead_ns
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS as STATE_FIELDS
+from friction_drive_axis.nodes.messages import diagnostic_array
+from friction_drive_axis.nodes.qos import LOOP_QOS, SETPOINT_QOS
+from friction_drive_axis.nodes.recorder.bag_recorder import offered_profile
 from friction_drive_axis.timebase import ns_to_s
-from mcap_ros2._dynamic import serialize_dynamic
 import numpy as np
+from rclpy.serialization import serialize_message
 import yaml
-
-NS_PER_S = 1_000_000_000
 _STATE_SIGNALS = {'target_m': 'target_m', 'reference_m': 'reference_m', 'position_m': 'y_m',
                   'imc_a_pred_m_s2': 'imc_a_pred_m_s2', 'imc_a_meas_m_s2': 'imc_a_meas_m_s2',
                   'imc_error_filtered_m_s2': 'imc_error_filtered_m_s2',
                   'imc_estimate_n': 'imc_estimate_n', 'imc_compensation_n': 'imc_compensation_n',
                   'output_n': 'command_n', 'applied_n': 'applied_n'}
-
-
-class _Encoders:
-    """CDR encoders of the non-JointState types (mcap_ros2's, from the installed schemas)."""
-
-    def __init__(self, definitions: MessageDefinitions) -> None:
-        self._definitions = definitions
-        self._cache: Dict[str, object] = {}
-
-    def __call__(self, type_name: str, message: dict) -> bytes:
-        if type_name not in self._cache:
-            text = self._definitions.full_text(type_name)
-            self._cache[type_name] = serialize_dynamic(type_name, text)[type_name]
-        return self._cache[type_name](message)
-
-
-def _time(t_ns: int) -> dict:
-    sec, nanosec = divmod(int(t_ns), NS_PER_S)
-    return {'sec': sec, 'nanosec': nanosec}
 
 
 def step_reports(config: AxisConfig, plan: StepPlan, result: SimulationResult, controller: str,
@@ -101,18 +86,18 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     :returns: the simulation.
     """
     cfg = with_overrides(with_controller(config, controller),
-                         {'sequencer.dwell_s': plan.dwell_ns / NS_PER_S})
+                         {'sequencer.dwell_s': ns_to_s(plan.dwell_ns)})
     result = simulate(cfg, plan)
     definitions = MessageDefinitions()
-    encode = _Encoders(definitions)
     recording = Recording(Path(path), recorder or RecorderConfig(), definitions, 'jazzy')
     text = params_text or yaml.safe_dump(to_params_tree(cfg), sort_keys=False)
     recording.add_metadata(PARAMS_FILE_RECORD, params_file_record('simulated.yaml', text))
     tree, sources = effective_params_tree(text, [])
     recording.add_metadata(CONFIG_RECORD, config_record(tree, sources))
     ns = namespace.rstrip('/')
-    loop = QosProfile('unknown', 0, 'reliable', 'volatile')
-    latched = QosProfile('unknown', 0, 'reliable', 'transient_local')
+    # as a recorder sees the nodes' writers through discovery: history and depth unknown
+    loop = replace(offered_profile(LOOP_QOS), history='unknown', depth=0)
+    latched = replace(offered_profile(SETPOINT_QOS), history='unknown', depth=0)
     period = cfg.shared.period_ns
 
     def topic(name: str, qos: QosProfile = loop, ticked: bool = False):
@@ -133,7 +118,7 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     nan_col = np.full(result.ticks, np.nan)
     rows = np.column_stack([c if c is not None else nan_col for c in state_cols])
     rows[:, STATE_FIELDS.index('error_m')] = signals['reference_m'] - signals['y_m']
-    lead = max(1, -(-round(cfg.sequencer.lead_s * NS_PER_S) // period)) * period
+    lead = lead_ns(cfg.sequencer, period)
     pending = sorted((s.time_ns - lead, s) for s in plan.steps)
     due = sorted(((r.window_end_ns + 6 * period, r.step_id), r)
                  for r in step_reports(cfg, plan, result, controller)) if events else []
@@ -149,26 +134,23 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
         velocity = (y[k] - y[k - 1]) / dt if k else 0.0
         recording.write(states, encode_joint_state(t, joint, [float(y[k])], [velocity],
                                                    [float(applied[k - 1]) if k else 0.0]), log)
-        recording.write(clock, encode('rosgraph_msgs/msg/Clock', {'clock': _time(t)}), log)
+        recording.write(clock, encode_clock(t), log)
         recording.write(commands, encode_joint_state(t, joint, effort=[float(command[k])]),
                         log + latency_ns)
         recording.write(record, encode_joint_state(t, STATE_FIELDS, rows[k].tolist()),
                         log + latency_ns)
         while due and due[0][0][0] <= t:
             report = due.pop(0)[1]
-            recording.write(step_events, encode(interface.TOPIC_TYPES[interface.STEP_EVENTS],
-                                                _event(report, ns)), log)
+            recording.write(step_events, _event(report, ns), log)
     end_log = result.ticks * period + latency_ns
     for _, report in due:  # the last window closes after the last tick
-        recording.write(step_events, encode(interface.TOPIC_TYPES[interface.STEP_EVENTS],
-                                            _event(report, ns)), end_log)
+        recording.write(step_events, _event(report, ns), end_log)
     recording.close()
     return result
 
 
-def _event(report: StepReport, ns: str) -> dict:
-    values = step_event_values(report)
-    return {'header': {'stamp': _time(report.command_stamp_ns), 'frame_id': ''},
-            'status': [{'level': 0, 'name': 'step_sequencer: step', 'message': '',
-                        'hardware_id': f'{ns}/{interface.SEQUENCER_NODE}',
-                        'values': [{'key': k, 'value': v} for k, v in values]}]}
+def _event(report: StepReport, ns: str) -> bytes:
+    """Return the serialized step_events message of a report, as the sequencer publishes it."""
+    return serialize_message(diagnostic_array(
+        report.command_stamp_ns, 'step_sequencer: step', f'{ns}/{interface.SEQUENCER_NODE}',
+        'ok', '', step_event_values(report)))

@@ -7,9 +7,9 @@ from friction_drive_axis.core.plant.actuator import ForceDac
 from friction_drive_axis.core.plant.encoder import Encoder
 from friction_drive_axis.errors import BackendError, ConfigurationError
 from friction_drive_axis.hardware.can.codec import AxisIoCodec, Command, FrameError
+from friction_drive_axis.hardware.can.crc import crc8_sae_j1850
 from friction_drive_axis.hardware.can.dbc import load_database
 from friction_drive_axis.hardware.can.layout import frame_bits_worst_case, frame_layout_markdown
-from friction_drive_axis.hardware.can_crc import crc8_sae_j1850
 import pytest
 
 OTHER_DBC = """VERSION ""
@@ -47,6 +47,14 @@ def test_crc8_matches_the_catalogue_check_value_and_a_bitwise_reference():
     assert crc8_sae_j1850(b'123456789') == 0x4B  # CRC-8/SAE-J1850 check value
     for data in (b'', b'\x00', bytes(range(40)), b'\xff' * 7):
         assert crc8_sae_j1850(data) == crc8_bitwise(data)
+
+
+def test_crc8_equals_crccheck():
+    # the table-driven CRC stays because it is ~18x faster than crccheck per frame
+    # (bench/bench_can.py); crccheck, installed with cantools, is the reference
+    from crccheck.crc import Crc8SaeJ1850
+    for data in (b'', b'123456789', bytes(range(256)), b'\x5a' * 13):
+        assert crc8_sae_j1850(data) == Crc8SaeJ1850.calc(data)
 
 
 def test_command_frame_literal_bytes():

@@ -7,7 +7,7 @@ from builtin_interfaces.msg import Time
 from friction_drive_axis import cdr
 from friction_drive_axis.bag.message_definitions import MessageDefinitions
 from friction_drive_axis.cdr import decode_joint_state, encode_joint_state, JointStateDecoder
-from friction_drive_axis.errors import CommandRejectedError
+from friction_drive_axis.errors import MessageError
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
 from mcap_ros2._dynamic import generate_dynamic
 import pytest
@@ -62,10 +62,10 @@ def test_fixed_name_encoder_writes_what_the_loop_publishes():
 def test_clock_and_bad_input():
     msg = deserialize_message(cdr.encode_clock(3_000_000_001), Clock)
     assert (msg.clock.sec, msg.clock.nanosec) == (3, 1)
-    with pytest.raises(CommandRejectedError, match='encapsulation'):
+    with pytest.raises(MessageError, match='encapsulation'):
         cdr.decode_first(b'\x00\x07\x00\x00' + bytes(40), 0)
     good = cdr.JointStateEncoder(['axis']).encode(5, (1.0,), (2.0,), (3.0,))
-    with pytest.raises(CommandRejectedError, match='malformed'):
+    with pytest.raises(MessageError, match='malformed'):
         cdr.decode_first(good[:30], 2)
     big_endian = b'\x00\x00\x00\x00' + struct.pack('>iII', 0, 9, 1) + b'\x00' + bytes(3) \
         + struct.pack('>I', 0) + struct.pack('>I', 1) + struct.pack('>d', 4.5)

@@ -7,14 +7,12 @@ The YAML texts rosbag2 (Jazzy, metadata version 9) stores in a bag, written as y
 * the bag metadata (``metadata.yaml``, and the ``serialized_metadata`` of the ``rosbag2``
   metadata record in each file): version, storage, duration, start, counts per topic, files.
 
-yaml-cpp's ``YAML::Dump`` style is reproduced: block mappings and sequences, two-space indents,
-sequences inside a mapping indented under their key, ``""`` for an empty string, ``~`` for null,
-no trailing newline. Reading uses PyYAML (any YAML reader accepts the texts).
+Written with PyYAML in yaml-cpp's ``YAML::Dump`` layout (block mappings and sequences, two-space
+indents, sequences inside a mapping indented under their key, ``""`` for an empty string, ``~``
+for null, no trailing newline), so the texts equal rosbag2's; any YAML reader accepts them.
 """
 
 from dataclasses import dataclass
-import json
-import re
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
 from friction_drive_axis.timebase import NS_PER_S
@@ -29,8 +27,6 @@ HISTORY = ('system_default', 'keep_last', 'keep_all', 'unknown')
 RELIABILITY = ('system_default', 'reliable', 'best_effort', 'unknown', 'best_available')
 DURABILITY = ('system_default', 'transient_local', 'volatile', 'unknown', 'best_available')
 LIVELINESS = ('system_default', 'automatic', 'manual_by_topic', 'unknown', 'best_available')
-
-_PLAIN = re.compile(r'^[A-Za-z0-9_/.][A-Za-z0-9_/.\-+]*$')
 
 
 @dataclass(frozen=True)
@@ -80,61 +76,32 @@ class QosProfile:
                    bool(tree.get('avoid_ros_namespace_conventions', False)))
 
 
-def _scalar(value: Any) -> str:
-    if value is None:
-        return '~'
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, (int, float)):
-        return repr(value)
-    text = str(value)
-    if _PLAIN.match(text) and yaml.safe_load(text) == text:
-        return text  # plain when it reads back as the same string (not a number, bool, null)
-    return json.dumps(text)
+class _YamlCppStyle(yaml.SafeDumper):
+    """PyYAML's dumper with yaml-cpp's layout: sequences indented under their key."""
+
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        """Never write an indentless sequence (PyYAML's default inside a mapping)."""
+        super().increase_indent(flow, False)
 
 
-def _emit(value: Any, indent: int, lines: List[str], prefix: str) -> None:
-    """Append ``value`` as block YAML; ``prefix`` is the text already on the current line."""
-    pad = ' ' * indent
-    if isinstance(value, Mapping) and value:
-        first = True
-        for key, item in value.items():
-            head = (prefix if first else pad) + f'{_scalar(key)}:'
-            first = False
-            if isinstance(item, Mapping) and item:
-                lines.append(head)
-                _emit(item, indent + 2, lines, ' ' * (indent + 2))
-            elif isinstance(item, (list, tuple)) and item:
-                lines.append(head)
-                _emit(item, indent + 2, lines, ' ' * (indent + 2))
-            else:
-                lines.append(f'{head} {_inline(item)}')
-    elif isinstance(value, (list, tuple)) and value:
-        first = True
-        for item in value:
-            head = (prefix if first else pad) + '- '
-            first = False
-            if isinstance(item, (Mapping, list, tuple)) and item:
-                _emit(item, indent + 2, lines, head)
-            else:
-                lines.append(head + _inline(item))
-    else:
-        lines.append(prefix + _inline(value))
+def _represent_str(dumper: yaml.SafeDumper, text: str) -> yaml.ScalarNode:
+    # plain when it reads back as the same string, else double-quoted ("" for empty), as
+    # yaml-cpp writes it
+    plain = bool(text) and dumper.resolve(yaml.ScalarNode, text, (True, False)) == \
+        'tag:yaml.org,2002:str' and dumper.analyze_scalar(text).allow_block_plain
+    return dumper.represent_scalar('tag:yaml.org,2002:str', text, style=None if plain else '"')
 
 
-def _inline(value: Any) -> str:
-    if isinstance(value, Mapping):
-        return '{}'
-    if isinstance(value, (list, tuple)):
-        return '[]'
-    return _scalar(value)
+_YamlCppStyle.add_representer(str, _represent_str)
+_YamlCppStyle.add_representer(type(None), lambda d, _: d.represent_scalar(
+    'tag:yaml.org,2002:null', '~'))
+_YamlCppStyle.add_representer(tuple, yaml.SafeDumper.represent_list)
 
 
 def dump_yaml(tree: Any) -> str:
-    """Return ``tree`` (mappings, sequences, scalars) as yaml-cpp's ``YAML::Dump`` writes it."""
-    lines: List[str] = []
-    _emit(tree, 0, lines, '')
-    return '\n'.join(lines)
+    """Return ``tree`` (mappings, sequences, scalars) laid out as yaml-cpp's ``YAML::Dump``."""
+    return yaml.dump(tree, Dumper=_YamlCppStyle, sort_keys=False, default_flow_style=False,
+                     allow_unicode=True, width=1 << 30).rstrip('\n')
 
 
 def dump_offered_qos_profiles(profiles: Sequence[QosProfile]) -> str:

@@ -6,10 +6,11 @@ footer, a last record cut short) is read up to its last complete chunk with a wa
 needs the summary. An empty file, a file without MCAP magic, or an MCAP file of another profile
 raises :class:`~friction_drive_axis.errors.BagError` with one sentence.
 
-Records are parsed with the ``mcap`` package; inside chunks the hot Message records are sliced
-with ``struct`` (2-5x faster than building a record object per message). Payloads are decoded on
-request: ``sensor_msgs/msg/JointState`` by :mod:`friction_drive_axis.cdr` (a fast path
-checked against mcap_ros2 in the tests), every other type by ``mcap_ros2``'s decoder.
+Records are read with the ``mcap`` package's StreamReader (chunks emitted whole, decompressed and
+CRC-checked by mcap); inside chunks the hot Message records are sliced with ``struct``, several
+times faster than a record object per message (``bench/bench_analyze.py`` measures both). Payloads
+are decoded on request: ``sensor_msgs/msg/JointState`` by :mod:`friction_drive_axis.cdr` (a fast
+path checked against mcap_ros2 in the tests), every other type by ``mcap_ros2``'s decoder.
 """
 
 from dataclasses import dataclass, field
@@ -18,20 +19,28 @@ from pathlib import Path
 import struct
 from typing import Any, BinaryIO, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 import warnings
-import zlib
 
 from friction_drive_axis.cdr import JOINT_STATE, JointStateDecoder
 from friction_drive_axis.errors import BagError
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Header, Metadata, Schema
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, StreamReader
+from mcap.writer import MCAP0_MAGIC
 from mcap_ros2.decoder import DecoderFactory
 import yaml
 
-MAGIC = b'\x89MCAP0\r\n'
 _HEAD = struct.Struct('<BQ')
 _MSG = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish time
 Progress = Callable[[int, int], None]
+
+try:  # zstandard's error is a plain Exception: a corrupt chunk, not a bug
+    from zstandard import ZstdError as _ZstdError
+except ImportError:  # pragma: no cover - mcap then refuses zstd chunks itself
+    class _ZstdError(Exception):  # type: ignore[no-redef]
+        """Never raised: zstandard is not installed."""
 
 
 class BagWarning(UserWarning):
@@ -93,25 +102,9 @@ def bag_files(path: Path) -> Tuple[List[Path], List[str]]:
     return files, notes
 
 
-def _decompress(chunk: Chunk) -> bytes:
-    if chunk.compression == '':
-        return chunk.data
-    if chunk.compression == 'zstd':
-        import zstandard
-        try:
-            return zstandard.ZstdDecompressor().decompress(
-                chunk.data, max_output_size=chunk.uncompressed_size)
-        except zstandard.ZstdError as err:  # a plain Exception: a corrupt chunk, not a bug
-            raise ValueError(f'zstd: {err}') from None
-    if chunk.compression == 'lz4':
-        import lz4.frame
-        return lz4.frame.decompress(chunk.data)  # raises RuntimeError on corrupt data
-    raise BagError(f'chunk compression {chunk.compression!r} is not supported.')
-
-
 class McapFile:
     """
-    One MCAP file read sequentially: header checked, records in file order.
+    One MCAP file read sequentially with mcap's StreamReader: records in file order.
 
     :param path: the file.
     :raises BagError: empty, not MCAP, or not profile ``ros2``.
@@ -123,6 +116,9 @@ class McapFile:
         if self.size == 0:
             raise BagError(f'{self.path} is empty (0 bytes).')
         self._stream: BinaryIO = open(self.path, 'rb')
+        # a record longer than the file is a cut or corrupt length: never allocate for it
+        self._records = StreamReader(self._stream, emit_chunks=True,
+                                     record_size_limit=self.size).records
         try:
             self.header = self._read_header()
         except BaseException:
@@ -138,18 +134,16 @@ class McapFile:
         self.notes: List[str] = []
 
     def _read_header(self) -> Header:
-        stream = self._stream
-        if stream.read(8) != MAGIC:
-            raise BagError(f'{self.path} is not an MCAP file (it does not start with the MCAP '
-                           'magic bytes).')
-        head = stream.read(9)
-        if len(head) < 9 or head[0] != Opcode.HEADER:
-            raise BagError(f'{self.path} is not a valid MCAP file (no header record).')
-        (length,) = struct.unpack_from('<Q', head, 1)
-        body = stream.read(length)
-        if len(body) < length:
-            raise BagError(f'{self.path} is cut short inside its header record.')
-        header = Header.read(ReadDataStream(io.BytesIO(body)))
+        try:
+            header = next(self._records)
+        except (McapError, ValueError, struct.error, UnicodeDecodeError, StopIteration):
+            header = None
+        if not isinstance(header, Header):
+            self._stream.seek(0)
+            if self._stream.read(len(MCAP0_MAGIC)) != MCAP0_MAGIC:
+                raise BagError(f'{self.path} is not an MCAP file (it does not start with the '
+                               'MCAP magic bytes).')
+            raise BagError(f'{self.path} is not a valid MCAP file (no complete header record).')
         if header.profile != 'ros2':
             raise BagError(f'{self.path} is an MCAP file with profile {header.profile!r}, not '
                            "a ROS 2 bag (profile 'ros2').")
@@ -164,63 +158,58 @@ class McapFile:
         """
         Yield ``(channel_id, log_time_ns, publish_time_ns, data)`` of every message, in order.
 
-        Schemas, channels and metadata records are collected on the way; a record cut short
-        ends the iteration and sets :attr:`truncated_at`.
+        Schemas, channels and metadata records are collected on the way; a record cut short or
+        unreadable ends the iteration and sets :attr:`truncated_at`; a chunk that does not
+        decompress or fails its CRC is skipped with a note.
 
         :param progress: called with (bytes read, total bytes) after every chunk.
         :param offset: bytes of earlier files, for the progress figures.
         :param total: total bytes of all files, for the progress figures.
         """
-        stream, size = self._stream, self.size
-        pos = stream.tell()
-        total = total or size
+        total = total or self.size
         while True:
-            head = stream.read(9)
-            if len(head) == 0:
-                self.truncated_at = pos  # no footer, no trailing magic
+            pos = self._stream.tell()
+            try:
+                record = next(self._records)
+            except StopIteration:
                 return
-            if len(head) < 9:
+            except (McapError, ValueError, struct.error, UnicodeDecodeError):
+                # EndOfFile (no footer, a record cut short), a corrupt length or header
                 self.truncated_at = pos
                 return
-            op, length = _HEAD.unpack(head)
-            if pos + 9 + length > size:
-                self.truncated_at = pos
-                return
-            if op == Opcode.CHUNK:
-                body = stream.read(length)
-                chunk = Chunk.read(ReadDataStream(io.BytesIO(body)))
-                try:
-                    data = _decompress(chunk)
-                    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-                        raise ValueError('CRC mismatch')
-                except (ValueError, RuntimeError, OSError) as err:
-                    if isinstance(err, BagError):
-                        raise
-                    self.notes.append(f'{self.path}: chunk at byte {pos} is corrupt ({err}); '
-                                      'skipped')
-                    if not self.skipped_chunks:
-                        self._summary_records()  # the schemas/channels it may have held
-                    self.skipped_chunks += 1
-                else:
+            if isinstance(record, Chunk):
+                data = self._chunk_data(record, pos)
+                if data is not None:
                     yield from self._chunk_messages(data)
                 if progress is not None:
-                    progress(offset + pos + 9 + length, total)
-            elif op in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.METADATA):
-                self._meta_record(op, stream.read(length))
-            elif op == Opcode.MESSAGE:
-                body = stream.read(length)
-                yield self._message(body, 0, length)
-            elif op == Opcode.FOOTER:
+                    progress(offset + self._stream.tell(), total)
+            elif isinstance(record, Message):
+                self.messages += 1
+                yield record.channel_id, record.log_time, record.publish_time, record.data
+            elif isinstance(record, (Schema, Channel, Metadata)):
+                self._meta_record(record)
+            elif isinstance(record, Footer):
                 self.complete = True
                 return
-            else:
-                stream.seek(length, io.SEEK_CUR)
-            pos += 9 + length
+
+    def _chunk_data(self, chunk: Chunk, pos: int) -> Optional[bytes]:
+        """Return the chunk's records decompressed and CRC-checked; None (noted) if corrupt."""
+        try:
+            stream, length = get_chunk_data_stream(chunk, validate_crc=True)
+            return stream.read(length)
+        except McapError as err:  # a compression this environment cannot decompress
+            raise BagError(f'{self.path}: {err}') from None
+        except (ValueError, RuntimeError, OSError, _ZstdError, EndOfFile) as err:
+            what = str(err) if isinstance(err, CRCValidationError) else (
+                f'{chunk.compression or "uncompressed"}: {err}')
+            self.notes.append(f'{self.path}: chunk at byte {pos} is corrupt ({what}); skipped')
+            if not self.skipped_chunks:
+                self._summary_records()  # the schemas/channels it may have held
+            self.skipped_chunks += 1
+            return None
 
     def _summary_records(self) -> None:
         """Take the schemas and channels from the summary section, when the file has one."""
-        from mcap.exceptions import McapError
-        from mcap.reader import SeekingReader
         try:
             with open(self.path, 'rb') as fh:
                 summary = SeekingReader(fh).get_summary()
@@ -233,24 +222,22 @@ class McapFile:
         for channel in summary.channels.values():
             self.channels.setdefault(channel.id, channel)
 
-    def _meta_record(self, op: int, body: bytes) -> None:
-        reader = ReadDataStream(io.BytesIO(body))
-        if op == Opcode.SCHEMA:
-            schema = Schema.read(reader)
-            self.schemas[schema.id] = schema
-        elif op == Opcode.CHANNEL:
-            channel = Channel.read(reader)
-            self.channels[channel.id] = channel
+    def _meta_record(self, record: Any) -> None:
+        if isinstance(record, Schema):
+            self.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            self.channels[record.id] = record
         else:
-            meta = Metadata.read(reader)
-            self.metadata.append((meta.name, dict(meta.metadata)))
-
-    def _message(self, data: bytes, start: int, length: int) -> Tuple[int, int, int, bytes]:
-        cid, _, log, pub = _MSG.unpack_from(data, start)
-        self.messages += 1
-        return cid, log, pub, data[start + 22:start + length]
+            self.metadata.append((record.name, dict(record.metadata)))
 
     def _chunk_messages(self, data: bytes) -> Iterator[Tuple[int, int, int, bytes]]:
+        """
+        Yield the messages of decompressed chunk records, slicing Message records in place.
+
+        mcap's ``breakup_chunk`` builds a record object per message; slicing the records with
+        ``struct`` is several times faster (``bench/bench_analyze.py`` prints both), so only the
+        rare Schema and Channel records inside a chunk go through mcap's parser.
+        """
         pos, end = 0, len(data)
         unpack_head, unpack_msg = _HEAD.unpack_from, _MSG.unpack_from
         message = Opcode.MESSAGE
@@ -263,7 +250,9 @@ class McapFile:
                 count += 1
                 yield cid, log, pub, data[body + 22:body + length]
             elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
-                self._meta_record(op, data[body:body + length])
+                stream = ReadDataStream(io.BytesIO(data[body:body + length]))
+                self._meta_record(Schema.read(stream) if op == Opcode.SCHEMA
+                                  else Channel.read(stream))
             pos = body + length
         self.messages += count
 

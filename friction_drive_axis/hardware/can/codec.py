@@ -14,7 +14,7 @@ metres with the shared encoder resolution and forces become DAC codes with the o
 simulated axis bit for bit. The same codec serves both ends (the backend and the simulated module).
 Loading the DBC and checking it against the parameters is
 :mod:`~friction_drive_axis.hardware.can.dbc`; the checksum is
-:mod:`~friction_drive_axis.hardware.can_crc`.
+:mod:`~friction_drive_axis.hardware.can.crc`.
 """
 
 from dataclasses import dataclass

@@ -14,7 +14,7 @@ import cantools
 from cantools.database.can import Database, Message, Signal
 
 from friction_drive_axis.errors import ConfigurationError
-from friction_drive_axis.hardware.can_crc import crc8_sae_j1850
+from friction_drive_axis.hardware.can.crc import crc8_sae_j1850
 from friction_drive_axis.share import config_path
 
 #: the DBC shipped in ``config/`` (used when ``can.dbc_file`` is empty)
