@@ -23,7 +23,6 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 from friction_drive_axis.errors import MessageError
 from friction_drive_axis.timebase import NS_PER_S
 
-JOINT_STATE = 'sensor_msgs/msg/JointState'
 #: plain CDR, little endian (what rmw_fastrtps writes on x86)
 ENCAPSULATION_LE = b'\x00\x01\x00\x00'
 _ENDIAN = {b'\x00\x01': '<', b'\x00\x00': '>'}

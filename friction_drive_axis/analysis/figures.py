@@ -20,7 +20,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep
 from friction_drive_axis.analysis.timing import RecordedTiming
 from friction_drive_axis.core.steps.metrics import centred_average
-from friction_drive_axis.timebase import ns_to_s
+from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 from matplotlib.figure import Figure
 import numpy as np
 
@@ -164,7 +164,7 @@ def _mean_response(analysis: Analysis, steps: Sequence[AnalyzedStep], span_ns: i
         t_ns = run.joint_states.stamp_ns[begin:end]
         y = run.joint_states.values[begin:end, 0]
         rel, dy = _aligned(t_ns, y, s, span_ns)
-        idx = np.round(rel * 1e9 / period_ns).astype(int)
+        idx = np.round(rel * NS_PER_S / period_ns).astype(int)
         ok = (idx >= 0) & (idx < n)
         np.add.at(acc, idx[ok], dy[ok] / abs(s.size_m))
         np.add.at(cnt, idx[ok], 1)

@@ -18,9 +18,8 @@ from friction_drive_axis.analysis.time_bases import segment_of, Signals
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, StepWindow
 from friction_drive_axis.core.steps.report import StepReport
-from friction_drive_axis.core.steps.windows import (HOLD_MEAN_S, SETTLE_CHECK_S,
-                                                    settled_window_end_ns)
-from friction_drive_axis.nodes.sequencer.sequencer import StepSequencer
+from friction_drive_axis.core.steps.windows import (close_after_ns, HOLD_MEAN_S, lead_ns,
+                                                    SETTLE_CHECK_S, settled_window_end_ns)
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 
 #: set-points that differ from a configured step size by less than this are that size [m]
@@ -50,7 +49,7 @@ def plans_from_setpoints(run: RecordedRun, config: AxisConfig, signals: Sequence
     if len(sp) == 0:
         notes.append('no set-points in the bag: no steps')
         return []
-    seq = StepSequencer(config.shared, config.sequencer)
+    lead = lead_ns(config.sequencer, config.shared.period_ns)
     period = config.shared.period_ns
     c = config.sequencer
     dwell_ns = max(1, round(round(c.dwell_s * NS_PER_S) / period)) * period
@@ -72,7 +71,7 @@ def plans_from_setpoints(run: RecordedRun, config: AxisConfig, signals: Sequence
         for stamp in sorted(per_segment[seg]):
             target = per_segment[seg][stamp]
             if prev is None:
-                now = stamp - seq.lead_ns  # the sequencer's latest sample when it planned
+                now = stamp - lead  # the sequencer's latest sample when it planned
                 prev = sig.mean_between(now - round(HOLD_MEAN_S * NS_PER_S) + 1, now)
                 if prev is None:
                     notes.append(f'set-point at {stamp} ns has no samples before it; its step '
@@ -103,7 +102,7 @@ def plans_from_setpoints(run: RecordedRun, config: AxisConfig, signals: Sequence
                     group[i + 1][0] if i + 1 < len(group) else s[0] + dwell_ns))
                     for i, s in enumerate(group)]
             else:
-                end = _single_step_end(sig, config, seq, group[0])
+                end = _single_step_end(sig, config, group[0])
                 limit = groups[k + 1][0][0] if k + 1 < len(groups) else None
                 if limit is not None and end > limit:
                     end = limit
@@ -122,8 +121,7 @@ def _report(step_id: int, plan_id: int, kind: str, step: Tuple[int, float, float
                       controller='unknown')
 
 
-def _single_step_end(sig: Signals, config: AxisConfig, seq: StepSequencer,
-                     step: Tuple[int, float, float]) -> int:
+def _single_step_end(sig: Signals, config: AxisConfig, step: Tuple[int, float, float]) -> int:
     """Replay the sequencer's settle check of a single step; return its window end [ns]."""
     stamp, size, target = step
     period = config.shared.period_ns
@@ -132,10 +130,11 @@ def _single_step_end(sig: Signals, config: AxisConfig, seq: StepSequencer,
         * period
     check_ns = round(SETTLE_CHECK_S * NS_PER_S)
     noise = config.shared.encoder.effective[0]
+    close_after = close_after_ns(m_cfg, config.shared)
     now = stamp + period
     last = int(sig.stamp_ns[-1])
     while now <= last:
-        final = now - seq.close_after_ns + period
+        final = now - close_after + period
         if final > stamp:
             window = StepWindow(ns_to_s(stamp), size, target, ns_to_s(final + 1))
             m = analyze_steps(sig.t_s, sig.y_m, [window], m_cfg, noise)[0]

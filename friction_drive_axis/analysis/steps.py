@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, fields
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
+from friction_drive_axis import interface
 from friction_drive_axis.analysis.event_steps import plans_from_events
 from friction_drive_axis.analysis.nominal import nominal_metrics
 from friction_drive_axis.analysis.parameter_changes import config_at, relevant_changes
@@ -133,7 +134,7 @@ def analyze_run(run: RecordedRun, ignore_events: bool = False, nominal: bool = T
     use_events = bool(run.step_events) and not ignore_events
     if use_events:
         plans = plans_from_events(run, signals, notes)
-        source = 'step_events'
+        source = interface.STEP_EVENTS
     else:
         plans = plans_from_setpoints(run, config, signals, notes)
         source = 'setpoints'

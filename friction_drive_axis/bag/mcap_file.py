@@ -42,7 +42,7 @@ class BagFileWriter:
     :raises ValueError: for an unknown compression.
     """
 
-    def __init__(self, path: Path, chunk_size_bytes: int = 786432, compression: str = 'zstd',
+    def __init__(self, path: Path, chunk_size_bytes: int, compression: str,
                  definitions: Optional[MessageDefinitions] = None) -> None:
         if compression not in COMPRESSION:
             raise ValueError(f'compression must be one of {sorted(COMPRESSION)}, '

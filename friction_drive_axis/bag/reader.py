@@ -20,8 +20,9 @@ import struct
 from typing import Any, BinaryIO, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 import warnings
 
-from friction_drive_axis.cdr import JOINT_STATE, JointStateDecoder
+from friction_drive_axis.cdr import JointStateDecoder
 from friction_drive_axis.errors import BagError
+from friction_drive_axis.interface import JOINT_STATES, TOPIC_TYPES
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
@@ -332,7 +333,7 @@ class BagReader:
                  ) -> Optional[Callable[[bytes], Any]]:
         if schema is None or encoding != 'cdr' or schema.encoding != 'ros2msg':
             return None
-        if schema.name == JOINT_STATE:
+        if schema.name == TOPIC_TYPES[JOINT_STATES]:
             return JointStateDecoder()
         return self._factory.decoder_for(encoding, schema)
 

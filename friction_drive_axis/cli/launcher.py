@@ -10,7 +10,7 @@ in a worker thread once the processes are started; its return value is the exit 
 processes are stopped when it returns.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import os
 from pathlib import Path
 import shutil
@@ -35,6 +35,9 @@ POLL_S = 0.05
 #: how long a job gets to return once stop is set [s]
 JOB_JOIN_S = 30.0
 
+#: width of the widest label, for aligned output
+_LABEL_WIDTH = max(len(name) for name, _ in NODES + (RECORDER, (PROG, '')))
+
 Job = Callable[['ProcessGroup', threading.Event], int]
 
 
@@ -49,6 +52,7 @@ class Child:
     partial: bytes = b''
 
 
+@dataclass
 class ProcessGroup:
     """
     Processes started from one parameters file, their output prefixed, stopped together.
@@ -61,20 +65,17 @@ class ProcessGroup:
     :param grace_s: time between SIGINT and SIGKILL when stopping.
     """
 
-    def __init__(self, env: Dict[str, str], params_file: Path, namespace: str, log_dir: Path,
-                 out: TextIO = sys.stdout, grace_s: float = 5.0) -> None:
-        self.env = env
-        self.params_file = params_file
-        self.namespace = namespace
-        self.log_dir = log_dir
-        self.out = out
-        self.grace_s = grace_s
-        self.children: List[Child] = []
-        self._width = max(len(name) for name, _ in NODES + (RECORDER, (PROG, '')))
+    env: Dict[str, str]
+    params_file: Path
+    namespace: str
+    log_dir: Path
+    out: TextIO = sys.stdout
+    grace_s: float = 5.0
+    children: List[Child] = field(default_factory=list)
 
     def say(self, name: str, line: str) -> None:
         """Print one line prefixed with ``[name]``."""
-        self.out.write(f'[{name}]'.ljust(self._width + 3) + line + '\n')
+        self.out.write(f'[{name}]'.ljust(_LABEL_WIDTH + 3) + line + '\n')
         self.out.flush()
 
     def start(self, name: str, executable: str, ros_args: Sequence[str] = ()) -> Child:

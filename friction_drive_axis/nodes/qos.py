@@ -32,40 +32,28 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 #: history depth of the per-tick topics: 5 s at 2 kHz
 LOOP_DEPTH = 10000
 
-#: joint_states and joint_command (see the module docstring)
-LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 
+def _reliable(depth: int, latched: bool = False, keep_all: bool = False) -> QoSProfile:
+    """Return a reliable profile: keep-last ``depth`` (or keep-all), volatile or latched."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
+                      depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
+
+
+#: joint_states and joint_command (see the module docstring)
+LOOP_QOS = _reliable(LOOP_DEPTH)
 #: controller_state: every sample, for recorders
 RECORD_QOS = LOOP_QOS
-
 #: setpoint: nothing lost, late joiners get the plan
-SETPOINT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
+SETPOINT_QOS = _reliable(1, latched=True, keep_all=True)
 #: enabled: a latched state
-ENABLED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
+ENABLED_QOS = _reliable(1, latched=True)
 #: /clock from a lockstep driver
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-
+CLOCK_QOS = _reliable(100)
 #: step_events: every event kept for late joiners (a recorder, an analysis client)
-STEP_EVENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
+STEP_EVENTS_QOS = _reliable(1000, latched=True)
 #: /diagnostics
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-
+DIAGNOSTICS_QOS = _reliable(10)
 #: a reader that must see every sample of a loop topic (tests, benches, recorders)
-DEEP_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+DEEP_READER_QOS = _reliable(1, keep_all=True)

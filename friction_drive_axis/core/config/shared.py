@@ -9,7 +9,7 @@ from typing import Tuple
 
 from friction_drive_axis.core.config.schema import param, Section, section
 from friction_drive_axis.errors import ConfigurationError
-from friction_drive_axis.timebase import ns_to_s
+from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 
 
 ENCODER_PRESETS = {
@@ -80,7 +80,7 @@ class SharedConfig(Section):
     @property
     def period_ns(self) -> int:
         """Return the servo period in integer nanoseconds: the one time base of every node."""
-        return round(1e9 / self.rate_hz)
+        return round(NS_PER_S / self.rate_hz)
 
     @property
     def dt_s(self) -> float:

@@ -8,7 +8,7 @@ shape, signals too narrow for the values they must carry.
 """
 
 from pathlib import Path
-from typing import Optional, Tuple, Union
+from typing import Any, Optional, Tuple, Union
 
 import cantools
 from cantools.database.can import Database, Message, Signal
@@ -89,6 +89,10 @@ class DbcFrame:
         self.id_bytes = self.frame_id.to_bytes(4 if self.is_extended else 2, 'little')
         #: index of the checksum byte in the payload, None: no checksum signal
         self.checksum_byte: Optional[int] = None
+
+    def carries(self, msg: Any) -> bool:
+        """Tell whether a received ``can.Message`` has this frame's identity (ID and format)."""
+        return msg.arbitration_id == self.frame_id and msg.is_extended_id == self.is_extended
 
     def signal(self, parameter: str, name: str) -> Signal:
         """Return the signal ``name`` that ``can.<role>.<parameter>`` names."""

@@ -84,20 +84,23 @@ class FeedbackMonitor:
                 self.counters['can_bus_off'] += 1
                 self._trip('CAN bus-off')
             return False
-        frame = self.codec.feedback
-        if msg.arbitration_id != frame.frame_id or msg.is_extended_id != frame.is_extended:
+        if not self.codec.feedback.carries(msg):
             self.counters['can_unknown_id'] += 1
             return False
         if msg.is_remote_frame:
             self.counters['can_remote_frames'] += 1
             return False
+        sample = self._decode(msg.data)
+        return sample is not None and self._accept(sample, applied_n)
+
+    def _decode(self, data: bytes) -> Optional[Sample]:
+        """Decode a feedback payload; None (counted, the reason kept) when it is unusable."""
         try:
-            sample = self.codec.decode_feedback(msg.data)
+            return self.codec.decode_feedback(data)
         except FrameError as err:
             self.counters['can_bad_' + err.kind] += 1
             self.last_frame_error = str(err)
-            return False
-        return self._accept(sample, applied_n)
+            return None
 
     def _accept(self, sample: Sample, applied_n: float) -> bool:
         prev = self.sample

@@ -208,8 +208,7 @@ class SimulatedCanDevice:
 
     def _take_command(self, msg: can.Message) -> bool:
         """Hold a received command; True when it starts a new period."""
-        if msg.arbitration_id != self.codec.command.frame_id or msg.is_remote_frame \
-                or msg.is_error_frame or msg.is_extended_id != self.codec.command.is_extended:
+        if not self.codec.command.carries(msg) or msg.is_remote_frame or msg.is_error_frame:
             self.counters['ignored_frames'] += 1
             return False
         try:

@@ -33,6 +33,7 @@ from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_chang
 from friction_drive_axis.nodes.qos import (DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS, RECORD_QOS,
                                            SETPOINT_QOS)
 from friction_drive_axis.nodes.spin import spin_node
+from friction_drive_axis.timebase import s_to_ns
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -153,8 +154,8 @@ class AxisControllerNode(Node):
     def _on_config(self, shared: SharedConfig, config: ControllerConfig) -> None:
         self.loop.reconfigure(config)
         period = config.stale_timeout_s / STALE_CHECKS
-        if abs(self._stale_timer.timer_period_ns - period * 1e9) > 1.0:
-            self._stale_timer.timer_period_ns = round(period * 1e9)
+        if self._stale_timer.timer_period_ns != s_to_ns(period):
+            self._stale_timer.timer_period_ns = s_to_ns(period)
 
     # -- diagnostics ---------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

@@ -41,7 +41,7 @@ from friction_drive_axis.nodes.qos import DIAGNOSTICS_QOS
 from friction_drive_axis.nodes.recorder.bag_recorder import (BagRecorder, gap_text,
                                                              offered_profile, PER_TICK_TOPICS)
 from friction_drive_axis.nodes.spin import spin_node
-from friction_drive_axis.timebase import ns_to_s
+from friction_drive_axis.timebase import ns_to_s, s_to_ns
 from rcl_interfaces.msg import ListParametersResult
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.clock import Clock, ClockType
@@ -121,8 +121,8 @@ class McapRecorderNode(ClosingNode):
         return self.params.section
 
     def _on_config(self, shared: SharedConfig, config: RecorderConfig) -> None:
-        self._discovery_timer.timer_period_ns = round(config.discovery_period_s * 1e9)
-        self._diag_timer.timer_period_ns = round(config.diagnostics_period_s * 1e9)
+        self._discovery_timer.timer_period_ns = s_to_ns(config.discovery_period_s)
+        self._diag_timer.timer_period_ns = s_to_ns(config.diagnostics_period_s)
         self.bag.set_config(config)
 
     # -- recording -------------------------------------------------------------------------------

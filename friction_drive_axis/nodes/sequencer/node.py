@@ -39,7 +39,7 @@ from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.steps.report import format_step_reply, step_event_values, StepReport
 from friction_drive_axis.errors import AxisError, CommandRejectedError
 from friction_drive_axis.interface import (CONTROLLER_NODE, DIAGNOSTICS, ENABLED, JOINT_STATES,
-                                           SEQUENCER_NODE, SETPOINT, STEP_EVENTS)
+                                           PARAMETER_EVENTS, SEQUENCER_NODE, SETPOINT, STEP_EVENTS)
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DEEP_READER_QOS, DIAGNOSTICS_QOS, ENABLED_QOS,
@@ -119,7 +119,7 @@ class StepSequencerNode(Node):
                                       self._on_state, DEEP_READER_QOS, raw=True)
         self.create_subscription(Bool, ENABLED, self._on_enabled, ENABLED_QOS,
                                  callback_group=group)
-        self.create_subscription(ParameterEvent, '/parameter_events', self._on_parameter_event,
+        self.create_subscription(ParameterEvent, PARAMETER_EVENTS, self._on_parameter_event,
                                  qos_profile_parameter_events, callback_group=group)
         self._mode_client = self.create_client(GetParameters,
                                                f'{self._controller}/get_parameters',
