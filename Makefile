@@ -48,7 +48,16 @@ $(PKG_STAMP): $(DEPS_STAMP) setup.py setup.cfg package.xml resource/friction_dri
 		install_data --install-dir $(VENV) --force
 	touch $@
 
-test: venv
+# The MCAP TypeScript reader Foxglove uses, for test_bag_foxglove_reader.py (from the lock file;
+# skipped with a warning where no npm is installed -- the test then says why it skipped).
+TS_READER_STAMP := test/mcap_ts/node_modules/.stamp
+
+$(TS_READER_STAMP): test/mcap_ts/package.json test/mcap_ts/package-lock.json
+	@if command -v npm >/dev/null 2>&1; then \
+		cd test/mcap_ts && npm ci --no-audit --no-fund --loglevel=error && touch node_modules/.stamp; \
+	else echo "warning: no npm here; the TypeScript MCAP reader test will be skipped"; fi
+
+test: venv $(TS_READER_STAMP)
 	$(BIN)/python -m pytest
 
 demo: venv
@@ -73,5 +82,5 @@ compiled: venv
 		--build-lib $(COMPILED)
 
 clean:
-	rm -rf $(VENV) build install log .pytest_cache friction_drive_axis.egg-info
+	rm -rf $(VENV) build install log .pytest_cache friction_drive_axis.egg-info test/mcap_ts/node_modules
 	find . -name __pycache__ -type d -prune -not -path './.git/*' -exec rm -rf {} +

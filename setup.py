@@ -54,7 +54,7 @@ setup(
          sorted(path for path in glob('config/*') if os.path.isfile(path))),
     ],
     install_requires=['setuptools'],
-    extras_require={'test': ['pytest', 'control', 'rosbags', 'mypy']},
+    extras_require={'test': ['pytest', 'control', 'rosbags', 'mypy', 'import-linter']},
     ext_modules=compiled_extensions(),
     zip_safe=True,
     maintainer='friction_drive_axis maintainers',

@@ -12,7 +12,7 @@ from friction_drive_axis.errors import BagError
 from mcap.reader import make_reader
 from mcap.writer import Writer
 import pytest
-from test_bag_writer import FakeClock, state
+from test_bag_folder import FakeClock, state
 
 LOOP = QosProfile()
 

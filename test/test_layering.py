@@ -20,6 +20,7 @@ from friction_drive_axis.core.config.recorder import COMPRESSIONS
 from friction_drive_axis.hardware.registry import BACKENDS
 import pytest
 
+pytest.importorskip('importlinter', reason='import-linter is a test dependency')
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / 'friction_drive_axis'
 CONFIG = ROOT / '.importlinter'
@@ -43,7 +44,8 @@ def test_the_package_keeps_every_contract():
 @pytest.mark.parametrize('module, line, contract', [
     ('core/steps/plans.py', 'import friction_drive_axis.nodes.qos', 'point down'),
     ('bag/reader.py', 'import friction_drive_axis.analysis.recorded', 'point down'),
-    ('nodes/driver/servo_loop.py', 'import friction_drive_axis.nodes.driver.node', 'No import cycle'),
+    ('nodes/driver/servo_loop.py', 'import friction_drive_axis.nodes.driver.node',
+     'No import cycle'),
     ('nodes/controller/node.py', 'import friction_drive_axis.nodes.driver.servo_loop',
      'talk over topics'),
     ('core/plant/model.py', 'import rclpy', 'without ROS'),
