@@ -35,7 +35,7 @@ SECTIONS = (
 def render() -> str:
     """Return the whole Markdown document."""
     parts = ['# Parameters', '',
-             'Generated from the schema in `friction_drive_axis/core/` by '
+             'Generated from the schema in `friction_drive_axis/core/config/` by '
              '`python -m friction_drive_axis.cli.parameter_tables`. SI units; the unit is in '
              'every name. In a parameters file nested keys are written as YAML mappings '
              '(`imc:` / `cutoff_hz:`), on the command line with dots (`imc.cutoff_hz`).', '']
