@@ -12,13 +12,13 @@ PACKAGE_NAME = 'friction_drive_axis'
 # implements an executable adds its line here; test/test_colcon_build.py reads this list.
 # ---------------------------------------------------------------------------------------------
 CONSOLE_SCRIPTS = [
-    'driver = friction_drive_axis.nodes.driver.node:main',
-    'controller = friction_drive_axis.nodes.controller.node:main',
+    'driver = friction_drive_axis.nodes.entry_points:driver',
+    'controller = friction_drive_axis.nodes.entry_points:controller',
     'simulate = friction_drive_axis.cli.simulate:main',
     'design_report = friction_drive_axis.cli.design_report:main',
-    'step_sequencer = friction_drive_axis.nodes.sequencer.node:main',
+    'step_sequencer = friction_drive_axis.nodes.entry_points:step_sequencer',
     'bringup = friction_drive_axis.cli.bringup:main',
-    'recorder = friction_drive_axis.nodes.recorder.node:main',
+    'recorder = friction_drive_axis.nodes.entry_points:recorder',
     'analyze_bag = friction_drive_axis.cli.analyze_bag:main',
 ]
 

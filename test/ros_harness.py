@@ -96,18 +96,19 @@ class RosGraph:
 
     def spawn(self, command: Union[str, Sequence[str]],
               params: Union[None, Path, Mapping[str, Any]] = None,
-              namespace: Optional[str] = None, ros_args: Sequence[str] = ()
-              ) -> subprocess.Popen:
+              namespace: Optional[str] = None, ros_args: Sequence[str] = (),
+              own_group: bool = False) -> subprocess.Popen:
         """
         Start ``command`` with ``--ros-args --params-file`` on this graph's domain.
 
         :param params: a parameters file, or a dict written to one for every node.
+        :param own_group: in a process group of its own (a terminal's foreground job).
         """
         if isinstance(params, Mapping):
             params = self.params_file(params)
         log_path = self.work_dir / f'proc_{next(self._serial)}.log'
         proc = processes.spawn(command, self.env, params_file=params, namespace=namespace,
-                               ros_args=ros_args, log_path=log_path)
+                               ros_args=ros_args, log_path=log_path, own_group=own_group)
         self.procs.append(proc)
         self._logs[proc.pid] = log_path
         return proc

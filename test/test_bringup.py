@@ -39,7 +39,7 @@ def wait_until(predicate, timeout_s: float) -> bool:
 class Bringup:
     """bringup as a process of the test graph; its children's PIDs from its output."""
 
-    def __init__(self, graph, tmp_path: Path, extra=()) -> None:
+    def __init__(self, graph, tmp_path: Path, extra=(), own_group: bool = False) -> None:
         cfg = with_overrides(load_params_file(default_config_path()),
                              {'driver.start_enabled': True,
                               'recorder.output_dir': str(tmp_path / 'runs')})
@@ -49,7 +49,8 @@ class Bringup:
         self.tmp_path = tmp_path
         self.proc = graph.spawn([processes.find_executable('bringup'), '--params', str(params),
                                  '--namespace', NS, '--localhost', '--grace', '10',
-                                 '--log-dir', str(tmp_path / 'logs'), *extra])
+                                 '--log-dir', str(tmp_path / 'logs'), *extra],
+                                own_group=own_group)
         client = graph.client('bringup_test')
         for srv_type, name in SERVICES:
             if ('step_sequencer' in name and '--no-sequencer' in extra
@@ -103,6 +104,28 @@ def test_a_dead_child_stops_the_others_and_fails(started):
     assert started.proc.wait(timeout=20) == 1, started.output()
     assert not any(alive(pid) for pid in started.children.values())
     assert 'controller exited with code -9: stopping the others' in started.output()
+    # an exit bringup did not cause is not reported as one it caused
+    assert 'ended by SIGKILL, which it was not sent by its parent' in started.output()
+    assert 'killed after' not in started.output() and 'killed with SIGKILL' not in \
+        started.output(), started.output()
+
+
+@pytest.mark.ros
+def test_a_terminal_ctrl_c_reaches_bringup_alone_and_it_stops_the_children_once(
+        ros_graph, tmp_path):
+    # a terminal sends Ctrl-C to its foreground process group: bringup's, not its children's
+    run = Bringup(ros_graph, tmp_path, ('--no-record',), own_group=True)
+    try:
+        group = os.getpgid(run.proc.pid)
+        assert group == run.proc.pid
+        assert all(os.getpgid(pid) != group for pid in run.children.values()), run.output()
+        os.killpg(group, signal.SIGINT)
+        assert run.proc.wait(timeout=20) == 0, run.output()
+        assert not any(alive(pid) for pid in run.children.values())
+        assert re.search(r'exit codes: driver 0, controller 0, sequencer 0$', run.output(),
+                         re.MULTILINE), run.output()
+    finally:
+        run.kill_leftovers()
 
 
 def test_usage_errors_start_nothing(tmp_path, capsys):

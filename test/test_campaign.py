@@ -44,3 +44,34 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     html = (run / 'report.html').read_text()
     assert html.count('data:image/png;base64,') >= len(FIGURES)
     assert 'IMC removes' in text and '[campaign] run 2/2: pid+imc' in text
+
+
+def test_an_interrupted_campaign_says_so_reports_what_it_recorded_and_cleans_up(
+        ros_graph, tmp_path):
+    import os
+    import signal
+    import time
+    out = tmp_path / 'runs'
+    scratch = tmp_path / 'tmp'
+    scratch.mkdir()
+    ros_graph.env['TMPDIR'] = str(scratch)  # where the campaign's temporary folders go
+    proc = ros_graph.spawn([processes.find_executable('bringup'), '--campaign', '--localhost',
+                            '--sizes', '25e-9', '--patterns', 'reverse', '--steps', '4',
+                            '--dwell', '1.0', '--out', str(out), '--namespace', '/axis_cut'],
+                           own_group=True)
+    deadline = time.monotonic() + 180
+    while 'pid 25 nm reverse step 1/4' not in ros_graph.output(proc):
+        assert proc.poll() is None and time.monotonic() < deadline, ros_graph.output(proc)
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C: bringup's process group
+    code = proc.wait(timeout=120)
+    text = ros_graph.output(proc)
+    assert code == 130, text[-3000:]
+    assert 'campaign stopped: interrupted' in text and 'timeout' not in text.lower(), text[-3000:]
+    assert 'Traceback' not in text, text[-3000:]
+    (run,) = out.iterdir()
+    for name in ('campaign.mcap', 'metadata.yaml', 'report.html', 'metrics.json', 'params.yaml'):
+        assert (run / name).is_file(), name  # the bag closed, the report of what was recorded
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert 1 <= len(metrics['steps']) < 8
+    assert not list(scratch.iterdir()), list(scratch.iterdir())  # no temporary folder left

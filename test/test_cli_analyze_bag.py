@@ -121,3 +121,58 @@ def test_namespace_and_progress(bags, capsys, monkeypatch):
     monkeypatch.setattr(analyze_bag, 'PROGRESS_MIN_BYTES', 1)
     code, _, err = run(capsys, bags / 'imc', '--namespace', 'axis', '--no-nominal')
     assert code == 0 and 'reading imc: 100.0 %' in err
+
+
+def _chunk_offsets(data: bytes):
+    """Return the byte offsets of the Chunk records of an MCAP file."""
+    pos, out = 8, []
+    while pos + 9 <= len(data):
+        op, length = data[pos], int.from_bytes(data[pos + 1:pos + 9], 'little')
+        if op == 0x06:
+            out.append(pos)
+        elif op == 0x0F:  # data end
+            break
+        pos += 9 + length
+    return out
+
+
+def test_a_bit_flipped_chunk_header_never_tracebacks(tmp_path, capsys):
+    # every bit flip in the header of the first and a later chunk (opcode, length, times,
+    # sizes, CRC, compression): the bag is read up to the damage or the damaged chunk is
+    # skipped, each with a warning, or (nothing usable) one sentence and exit 2 -- never a
+    # traceback or exit 1
+    from friction_drive_axis.core.config.recorder import RecorderConfig
+    plan = make_plan((25e-9, -25e-9), 0.3, start_s=0.1)
+    write_simulated_bag(tmp_path / 'bag', CONFIG, plan, 'pid+imc',
+                        recorder=RecorderConfig(chunk_size_bytes=20000))
+    (mcap,) = (tmp_path / 'bag').glob('*.mcap')
+    data = mcap.read_bytes()
+    chunks = _chunk_offsets(data)
+    assert len(chunks) > 5
+    bad = tmp_path / 'bad.mcap'
+    outcomes = set()
+    for chunk in (chunks[0], chunks[3]):
+        for offset in range(9 + 40):
+            for bit in (0, 7):
+                flipped = bytearray(data)
+                flipped[chunk + offset] ^= 1 << bit
+                bad.write_bytes(bytes(flipped))
+                code, out, err = run(capsys, bad, '--no-nominal')
+                assert code in (0, 2), (chunk, offset, bit, err)
+                assert 'Traceback' not in err
+                assert all(line.startswith('analyze_bag: ') for line in err.splitlines()), err
+                if code == 2:
+                    assert err.count('\n') == 1 and err.rstrip().endswith('.'), err
+                outcomes.add(code)
+    assert 0 in outcomes  # most flips leave a readable bag, read up to or around the damage
+
+
+def test_non_utf8_metadata_yaml_is_a_warning_not_a_traceback(bags, tmp_path, capsys):
+    import shutil
+    copy = tmp_path / 'imc'
+    shutil.copytree(bags / 'imc', copy)
+    (copy / 'metadata.yaml').write_bytes(b'rosbag2_bagfile_information:\n  version: \xff\xfe\n')
+    code, out, err = run(capsys, copy)
+    assert code == 0 and 'Traceback' not in err, err
+    assert 'metadata.yaml is not valid rosbag2 metadata' in err
+    assert 'pid+imc: 3 steps, median t50' in out

@@ -15,6 +15,7 @@ path checked against mcap_ros2 in the tests), every other type by ``mcap_ros2``'
 
 from dataclasses import dataclass, field
 import io
+import os
 from pathlib import Path
 import struct
 from typing import Any, BinaryIO, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
@@ -86,7 +87,7 @@ def bag_files(path: Path) -> Tuple[List[Path], List[str]]:
         try:
             info = yaml.safe_load(meta.read_text(encoding='utf-8'))['rosbag2_bagfile_information']
             listed = [path / Path(p).name for p in info.get('relative_file_paths', [])]
-        except (yaml.YAMLError, KeyError, TypeError) as err:
+        except (yaml.YAMLError, KeyError, TypeError, AttributeError, UnicodeDecodeError) as err:
             notes.append(f'{meta} is not valid rosbag2 metadata ({err}); reading the .mcap '
                          'files of the folder')
     missing = [p for p in listed if not p.is_file()]
@@ -129,15 +130,19 @@ class McapFile:
         self.channels: Dict[int, Channel] = {}
         self.metadata: List[Tuple[str, Dict[str, str]]] = []
         self.truncated_at: Optional[int] = None
+        #: why reading stopped at :attr:`truncated_at`: ``'cut short'`` or ``'corrupt'``
+        self.truncation = ''
         self.complete = False
         self.messages = 0
         self.skipped_chunks = 0
         self.notes: List[str] = []
+        self._summary_read = False
 
     def _read_header(self) -> Header:
         try:
             header = next(self._records)
-        except (McapError, ValueError, struct.error, UnicodeDecodeError, StopIteration):
+        except (McapError, ValueError, struct.error, UnicodeDecodeError, OverflowError,
+                MemoryError, StopIteration):
             header = None
         if not isinstance(header, Header):
             self._stream.seek(0)
@@ -174,9 +179,12 @@ class McapFile:
                 record = next(self._records)
             except StopIteration:
                 return
-            except (McapError, ValueError, struct.error, UnicodeDecodeError):
-                # EndOfFile (no footer, a record cut short), a corrupt length or header
+            except (McapError, ValueError, struct.error, UnicodeDecodeError, OverflowError,
+                    MemoryError):
+                # a record cut short by the end of the file (the writer was killed), or one
+                # whose header is corrupt: nothing after it can be located
                 self.truncated_at = pos
+                self.truncation = 'cut short' if self._reaches_past_end(pos) else 'corrupt'
                 return
             if isinstance(record, Chunk):
                 data = self._chunk_data(record, pos)
@@ -193,6 +201,11 @@ class McapFile:
                 self.complete = True
                 return
 
+    def _reaches_past_end(self, pos: int) -> bool:
+        """Tell whether the record at ``pos`` is cut short by the end of the file."""
+        head = os.pread(self._stream.fileno(), 9, pos)
+        return len(head) < 9 or pos + 9 + int.from_bytes(head[1:], 'little') > self.size
+
     def _chunk_data(self, chunk: Chunk, pos: int) -> Optional[bytes]:
         """Return the chunk's records decompressed and CRC-checked; None (noted) if corrupt."""
         try:
@@ -200,21 +213,26 @@ class McapFile:
             return stream.read(length)
         except McapError as err:  # a compression this environment cannot decompress
             raise BagError(f'{self.path}: {err}') from None
-        except (ValueError, RuntimeError, OSError, _ZstdError, EndOfFile) as err:
+        except (ValueError, RuntimeError, OSError, OverflowError, MemoryError, _ZstdError,
+                EndOfFile) as err:
             what = str(err) if isinstance(err, CRCValidationError) else (
                 f'{chunk.compression or "uncompressed"}: {err}')
             self.notes.append(f'{self.path}: chunk at byte {pos} is corrupt ({what}); skipped')
             if not self.skipped_chunks:
-                self._summary_records()  # the schemas/channels it may have held
+                self.summary_records()  # the schemas/channels it may have held
             self.skipped_chunks += 1
             return None
 
-    def _summary_records(self) -> None:
+    def summary_records(self) -> None:
         """Take the schemas and channels from the summary section, when the file has one."""
+        if self._summary_read:
+            return
+        self._summary_read = True
         try:
             with open(self.path, 'rb') as fh:
                 summary = SeekingReader(fh).get_summary()
-        except (McapError, ValueError, OSError, struct.error):
+        except (McapError, ValueError, OSError, struct.error, UnicodeDecodeError, OverflowError,
+                MemoryError):
             summary = None
         if summary is None:
             return
@@ -357,8 +375,10 @@ class BagReader:
             for cid, log, pub, data in f.records(progress, offset, total):
                 entry = cache.get(cid)
                 if entry is None:
-                    if f.skipped_chunks and cid not in f.channels:
-                        orphans += 1  # its channel record was in a skipped chunk
+                    if cid not in f.channels:
+                        f.summary_records()  # its channel record was in an unreadable part
+                    if cid not in f.channels:
+                        orphans += 1
                         continue
                     topic = self._topic(f, cid)
                     entry = cache[cid] = (topic, wanted is None or topic.name in wanted)
@@ -370,10 +390,14 @@ class BagReader:
                 self._warn(note)
             if orphans:
                 self._warn(f'{f.path}: {orphans} messages on channels whose records were in a '
-                           'skipped chunk (and the file has no summary): dropped')
-            if f.truncated_at is not None:
+                           'skipped chunk or an unreadable part (and the file has no summary): '
+                           'dropped')
+            if f.truncation == 'cut short':
                 self._warn(f'{f.path} is truncated at byte {f.truncated_at} of {f.size} (the '
                            'recording was not closed): read up to its last complete chunk')
+            elif f.truncation == 'corrupt':
+                self._warn(f'{f.path} has a corrupt record at byte {f.truncated_at} of {f.size}: '
+                           'read up to it (nothing after it can be located)')
             offset += f.size
         if progress is not None:
             progress(total, total)

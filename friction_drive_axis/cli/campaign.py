@@ -27,7 +27,8 @@ from friction_drive_axis.analysis.recorded import load_run
 from friction_drive_axis.analysis.report import png_bytes, report_data, write_html
 from friction_drive_axis.analysis.steps import Analysis, analyze_run
 from friction_drive_axis.analysis.timing import loop_timing
-from friction_drive_axis.cli.common import dump_json, EXIT_FAILURE, EXIT_OK, fail, load_config
+from friction_drive_axis.cli.common import (dump_json, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK,
+                                            fail, load_config)
 from friction_drive_axis.cli.launcher import bring_up, PROG
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import dump_params_file, with_overrides
@@ -35,20 +36,27 @@ from friction_drive_axis.core.steps.metrics import summarize
 from friction_drive_axis.core.steps.plans import step_sizes
 from friction_drive_axis.core.steps.report import parse_step_event
 from friction_drive_axis.errors import AxisError
-from friction_drive_axis.interface import (CONTROLLER_NODE, DRIVER_NODE, RECORDER_NODE,
-                                           SEQUENCER_NODE, STEP_EVENTS)
+from friction_drive_axis.interface import (CONTROLLER_NODE, DIAGNOSTICS, DRIVER_NODE,
+                                           RECORDER_NODE, SEQUENCER_NODE, STEP_EVENTS)
 from friction_drive_axis.nodes.graph_client import GraphClient
-from friction_drive_axis.nodes.qos import STEP_EVENTS_QOS
+from friction_drive_axis.nodes.qos import DIAGNOSTICS_QOS, STEP_EVENTS_QOS
 from std_srvs.srv import SetBool, Trigger
 
 BAG_FILE = 'campaign.mcap'
 CONTROLLERS = ('pid', 'pid+imc')
-#: wall-time allowance per simulated second of a run (lockstep runs at ~1-2x real time)
-WALL_PER_SIM_S = 6.0
-#: extra wall time allowed per run [s]
-RUN_MARGIN_S = 30.0
+#: the campaign stalled when the driver's tick count did not move for this long (wall) [s]: a
+#: lockstep run may be slow on a loaded machine, never judged by a deadline, only by progress
+STALL_S = 60.0
 #: wall time between the last step event and closing the bag [s]
 DRAIN_S = 1.0
+
+
+class CampaignStopped(Exception):
+    """The campaign ended early: interrupted, the axis faulted, or the loop stalled."""
+
+    def __init__(self, reason: str, code: int = EXIT_FAILURE) -> None:
+        self.code = code
+        super().__init__(reason)
 
 
 @dataclass(frozen=True)
@@ -131,6 +139,10 @@ class CampaignJob:
         self.say = say
         #: plan id the sequencer gave each run
         self.plan_ids: Dict[int, CampaignRun] = {}
+        #: why the campaign ended early ('' when it completed)
+        self.stopped = ''
+        self._ticks: Optional[int] = None
+        self._progress_s = time.monotonic()
 
     def _name(self, node: str, service: str = '') -> str:
         return f'{self.ns}/{node}' + (f'/{service}' if service else '')
@@ -140,16 +152,46 @@ class CampaignJob:
         client = GraphClient(int(group.env['ROS_DOMAIN_ID']), 'campaign')
         try:
             return self._run(client, stop)
+        except CampaignStopped as err:
+            self.stopped = str(err)
+            self.say(f'campaign stopped: {err}')
+            return err.code
         except (TimeoutError, RuntimeError, ValueError) as err:
+            self.stopped = f'failed: {err}'
             self.say(f'campaign failed: {err}')
             return EXIT_FAILURE
         finally:
             client.close()
 
+    def _check_progress(self, stop: threading.Event, diagnostics: List[DiagnosticArray]) -> None:
+        """
+        Raise CampaignStopped on an interrupt, a driver fault, or no sim-time progress.
+
+        Progress is the driver's tick count on /diagnostics: sim time, however slowly it runs.
+        """
+        if stop.is_set():
+            raise CampaignStopped('interrupted (Ctrl-C or SIGTERM)', EXIT_INTERRUPTED)
+        driver = self._name(DRIVER_NODE)
+        while diagnostics:
+            for status in diagnostics.pop(0).status:
+                if status.name != driver:
+                    continue
+                values = {kv.key: kv.value for kv in status.values}
+                if values.get('fault'):
+                    raise CampaignStopped(f'the axis faulted: {values["fault"]}')
+                ticks = int(values.get('ticks', '0') or 0)
+                if ticks != self._ticks:
+                    self._ticks, self._progress_s = ticks, time.monotonic()
+        if time.monotonic() - self._progress_s > STALL_S:
+            raise CampaignStopped(f'stalled: the driver made no tick for {STALL_S:g} s')
+
     def _run(self, client: GraphClient, stop: threading.Event) -> int:
         events: List[DiagnosticArray] = []
         client.node.create_subscription(DiagnosticArray, self._name(STEP_EVENTS), events.append,
                                         STEP_EVENTS_QOS)
+        diagnostics: List[DiagnosticArray] = []
+        client.node.create_subscription(DiagnosticArray, DIAGNOSTICS, diagnostics.append,
+                                        DIAGNOSTICS_QOS)
         for node, service, srv in ((SEQUENCER_NODE, 'run', Trigger),
                                    (CONTROLLER_NODE, 'set_imc', SetBool),
                                    (DRIVER_NODE, 'enable', SetBool),
@@ -158,9 +200,9 @@ class CampaignJob:
         self._check(client.call_service(SetBool, self._name(DRIVER_NODE, 'enable'),
                                         SetBool.Request(data=True)), 'enable the driver')
         seen = 0
+        self._progress_s = time.monotonic()
         for index, run in enumerate(self.runs, 1):
-            if stop.is_set():
-                return EXIT_FAILURE
+            self._check_progress(stop, diagnostics)
             self._check(client.call_service(
                 SetBool, self._name(CONTROLLER_NODE, 'set_imc'),
                 SetBool.Request(data=run.controller == 'pid+imc')), 'switch the IMC')
@@ -177,13 +219,13 @@ class CampaignJob:
             self.plan_ids[plan_id] = run
             self.say(f'run {index}/{len(self.runs)}: {run.label}, {run.step_count} steps '
                      f'({reply.message})')
-            timeout = run.step_count * run.dwell_s * WALL_PER_SIM_S + RUN_MARGIN_S
-            deadline = time.monotonic() + timeout
             done = 0
             while done < run.step_count:
-                if stop.is_set() or time.monotonic() > deadline:
-                    raise RuntimeError(f'{run.label}: {done} of {run.step_count} steps reported '
-                                       f'within {timeout:.0f} s')
+                try:
+                    self._check_progress(stop, diagnostics)
+                except CampaignStopped as err:
+                    raise CampaignStopped(f'{err} ({run.label}: {done} of {run.step_count} '
+                                          'steps reported)', err.code) from None
                 client.spin_until(lambda: len(events) > seen, 0.2)
                 while seen < len(events):
                     status = events[seen].status[0]
@@ -301,16 +343,20 @@ def run_campaign(args, out: TextIO = sys.stdout) -> int:
     say(f'{len(runs)} runs into {run_dir}')
     job = CampaignJob(runs, args.namespace, say)
     code = bring_up(args, job=job, out=out)
-    if code != EXIT_OK:
-        say(f'stopped with exit code {code}; partial data in {run_dir}')
-        return code
-    shutil.move(str(params), run_dir / 'params.yaml')
+    if run_dir.is_dir():
+        shutil.move(str(params), run_dir / 'params.yaml')
     shutil.rmtree(work_dir, ignore_errors=True)
-    say('analyzing the bag ...')
+    partial = code != EXIT_OK
+    if partial:
+        say(f'stopped with exit code {code}: {job.stopped or "a node exited"}')
+    if not any(run_dir.glob('*.mcap')):
+        say(f'nothing was recorded; no report (run folder {run_dir})')
+        return code if partial else EXIT_FAILURE
+    say('analyzing the bag' + (' (what was recorded before the stop)' if partial else '') + ' ...')
     try:
         write_report(run_dir, job.plan_ids, out)
     except (AxisError, OSError) as err:
-        return fail(PROG, f'cannot analyze {run_dir}: {err}', EXIT_FAILURE)
-    say(f'report: {run_dir / "report.html"}, metrics: {run_dir / "metrics.json"} '
-        f'({time.monotonic() - started:.0f} s)')
-    return EXIT_OK
+        return fail(PROG, f'cannot analyze {run_dir}: {err}', code if partial else EXIT_FAILURE)
+    say(f'report{" (partial)" if partial else ""}: {run_dir / "report.html"}, metrics: '
+        f'{run_dir / "metrics.json"} ({time.monotonic() - started:.0f} s)')
+    return code

@@ -20,6 +20,8 @@ DEFAULT_CONFIG = 'axis_sim.yaml'
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
+#: stopped by Ctrl-C / SIGTERM before the work was done (the shell's 128 + SIGINT)
+EXIT_INTERRUPTED = 130
 
 
 def default_config_path() -> Path:

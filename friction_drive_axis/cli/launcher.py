@@ -22,7 +22,8 @@ import threading
 from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 from friction_drive_axis.cli import processes
-from friction_drive_axis.cli.common import default_config_path, EXIT_FAILURE, EXIT_OK, fail
+from friction_drive_axis.cli.common import (default_config_path, EXIT_FAILURE, EXIT_INTERRUPTED,
+                                            EXIT_OK, fail)
 from friction_drive_axis.core.config.params_file import load_params_file
 from friction_drive_axis.errors import AxisError
 
@@ -82,7 +83,8 @@ class ProcessGroup:
         """Start one executable with the parameters file and the namespace."""
         log_path = self.log_dir / f'{name}.log'
         proc = processes.spawn(executable, self.env, params_file=self.params_file,
-                               namespace=self.namespace, ros_args=ros_args, log_path=log_path)
+                               namespace=self.namespace, ros_args=ros_args, log_path=log_path,
+                               own_group=True)
         child = Child(name, proc, log_path)
         self.children.append(child)
         self.say(PROG, f'{name}: {executable} started, pid {proc.pid}, output {log_path}')
@@ -133,12 +135,13 @@ class ProcessGroup:
         running = [c.name for c in self.children if c.proc.poll() is None]
         if running:
             self.say(PROG, f'stopping {", ".join(running)}')
-        codes = processes.stop([c.proc for c in self.children], self.grace_s)
+        exits = processes.stop_all([c.proc for c in self.children], self.grace_s)
         self.pump(final=True)
-        result = {c.name: code for c, code in zip(self.children, codes)}
-        killed = [name for name, code in result.items() if code == -signal.SIGKILL]
+        result = {c.name: e.code for c, e in zip(self.children, exits)}
+        unusual = [f'{c.name} {processes.describe_exit(e.code, e, self.grace_s)}'
+                   for c, e in zip(self.children, exits) if e.code != 0 or e.killed]
         self.say(PROG, 'exit codes: ' + ', '.join(f'{n} {c}' for n, c in result.items())
-                 + (f' ({", ".join(killed)} killed after {self.grace_s:g} s)' if killed else ''))
+                 + (f' ({"; ".join(unusual)})' if unusual else ''))
         return result
 
 
@@ -232,7 +235,8 @@ def bring_up(args: Any, job: Optional[Job] = None,
             worker.start()
         dead = group.watch(stop)
         if dead is not None:
-            group.say(PROG, f'{dead[0]} exited with code {dead[1]}: stopping the others')
+            reason = ('' if dead[1] >= 0 else f' ({processes.describe_exit(dead[1])})')
+            group.say(PROG, f'{dead[0]} exited with code {dead[1]}: stopping the others{reason}')
             code = EXIT_FAILURE
             stop.set()
         if worker is not None:
@@ -243,7 +247,7 @@ def bring_up(args: Any, job: Optional[Job] = None,
         group.stop()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if temporary and code == EXIT_OK:
+    if temporary and code in (EXIT_OK, EXIT_INTERRUPTED):
         shutil.rmtree(log_dir, ignore_errors=True)
     elif temporary:
         group.say(PROG, f'output kept in {log_dir}')

@@ -7,6 +7,7 @@ SIGKILL).
 """
 
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 import os
 from pathlib import Path
 import shutil
@@ -103,36 +104,78 @@ def ros_command(command: Union[str, Sequence[str]], params_file: Optional[PathLi
 def spawn(command: Union[str, Sequence[str]], env: Mapping[str, str],
           params_file: Optional[PathLike] = None, namespace: Optional[str] = None,
           ros_args: Sequence[str] = (), log_path: Optional[PathLike] = None,
-          cwd: Optional[PathLike] = None) -> subprocess.Popen:
+          cwd: Optional[PathLike] = None, own_group: bool = False) -> subprocess.Popen:
     """
     Start a ROS executable in its own process (see :func:`ros_command` for the arguments).
 
     :param env: the process environment, normally from :func:`ros_env`.
     :param log_path: file that receives stdout and stderr; inherited from this process if ``None``.
+    :param own_group: start it in a process group (session) of its own, so a terminal's Ctrl-C
+        reaches only the parent, which forwards it once.
     """
     argv = ros_command(command, params_file, namespace, ros_args)
     if log_path is None:
-        return subprocess.Popen(argv, env=dict(env), cwd=cwd, stdin=subprocess.DEVNULL)
+        return subprocess.Popen(argv, env=dict(env), cwd=cwd, stdin=subprocess.DEVNULL,
+                                start_new_session=own_group)
     with open(log_path, 'ab') as log:
         return subprocess.Popen(argv, env=dict(env), cwd=cwd, stdin=subprocess.DEVNULL,
-                                stdout=log, stderr=subprocess.STDOUT)
+                                stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=own_group)
 
 
-def stop(procs: Iterable[subprocess.Popen], grace_s: float = 5.0) -> list[int]:
+@dataclass(frozen=True)
+class Exit:
+    """How a process ended: its return code, and what the stopper did to it."""
+
+    code: int
+    #: it was still running when the stop began, so it was sent SIGINT
+    interrupted: bool
+    #: it did not stop within the grace time and was sent SIGKILL
+    killed: bool
+
+
+def stop_all(procs: Iterable[subprocess.Popen], grace_s: float = 5.0) -> list[Exit]:
     """
     Stop processes by PID: SIGINT to all, then SIGKILL to those still alive after ``grace_s``.
 
-    :returns: the return codes, in order (``-9`` for a process that had to be killed).
+    :returns: how each one ended, in order.
     """
     procs = list(procs)
-    for proc in procs:
-        if proc.poll() is None:
+    interrupted = [proc.poll() is None for proc in procs]
+    for proc, running in zip(procs, interrupted):
+        if running:
             proc.send_signal(signal.SIGINT)
     deadline = time.monotonic() + grace_s
+    killed = []
     for proc in procs:
         try:
             proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            killed.append(False)
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-    return [proc.returncode for proc in procs]
+            killed.append(True)
+    return [Exit(p.returncode, i, k) for p, i, k in zip(procs, interrupted, killed)]
+
+
+def stop(procs: Iterable[subprocess.Popen], grace_s: float = 5.0) -> list[int]:
+    """Stop processes as :func:`stop_all` does; return their return codes, in order."""
+    return [e.code for e in stop_all(procs, grace_s)]
+
+
+def describe_exit(code: int, by_stopper: Optional[Exit] = None, grace_s: float = 0.0) -> str:
+    """
+    Return how a process ended, in words, telling its own end from what its stopper did.
+
+    :param code: the return code (negative: the signal that ended it).
+    :param by_stopper: what :func:`stop_all` did to it (None: it ended on its own).
+    """
+    if by_stopper is not None and by_stopper.killed:
+        return f'killed with SIGKILL after {grace_s:g} s (it did not stop on SIGINT)'
+    if code < 0:
+        name = signal.Signals(-code).name if -code in signal.valid_signals() else str(-code)
+        sent = by_stopper is not None and by_stopper.interrupted and -code == signal.SIGINT
+        return f'ended by {name}' + ('' if sent else ', which it was not sent by its parent')
+    if by_stopper is not None and by_stopper.interrupted:
+        return f'stopped on SIGINT with code {code}'
+    return f'exited with code {code}'
