@@ -28,7 +28,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 unexport ROS_LOCALHOST_ONLY ROS_AUTOMATIC_DISCOVERY_RANGE ROS_STATIC_PEERS ROS_DISCOVERY_SERVER
 
-LINT_PATHS := friction_drive_axis test setup.py $(wildcard bench)
+LINT_PATHS := friction_drive_axis test launch setup.py $(wildcard bench)
 
 .PHONY: venv test demo lint bench compiled clean
 

@@ -52,6 +52,7 @@ setup(
         ('share/' + PACKAGE_NAME, ['package.xml']),
         ('share/' + PACKAGE_NAME + '/config',
          sorted(path for path in glob('config/*') if os.path.isfile(path))),
+        ('share/' + PACKAGE_NAME + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     install_requires=['setuptools'],
     extras_require={'test': ['pytest', 'control', 'rosbags', 'mypy', 'import-linter']},

@@ -9,6 +9,8 @@ so a namespace (``/axis`` by default) puts several axes side by side.
 A leaf of the package: it imports nothing from it, and every layer may import it.
 """
 
+from typing import NamedTuple
+
 # -- topics ---------------------------------------------------------------------------------------
 #: sensor_msgs/JointState from the driver, one per servo tick: position = encoder [m],
 #: velocity = encoder backward difference [m/s], effort = force applied over the last period [N]
@@ -71,6 +73,21 @@ CONTROLLER_NODE = 'axis_controller'
 SEQUENCER_NODE = 'step_sequencer'
 RECORDER_NODE = 'mcap_recorder'
 DEFAULT_NAMESPACE = '/axis'
+
+
+class NodeEntry(NamedTuple):
+    """One node of the axis: its label, the executable that runs it and its ROS node name."""
+
+    label: str
+    executable: str
+    node: str
+
+
+#: the axis's nodes in start order; ``bringup`` and ``launch/axis.launch.py`` start them from here
+NODES = (NodeEntry('driver', 'driver', DRIVER_NODE),
+         NodeEntry('controller', 'controller', CONTROLLER_NODE),
+         NodeEntry('sequencer', 'step_sequencer', SEQUENCER_NODE),
+         NodeEntry('recorder', 'recorder', RECORDER_NODE))
 
 # -- step_events: the window and what arrived (added by the step sequencer) ----------------------
 #: further key/values of a step event: kind ('run' | 'step' | 'move'), the end of the metric

@@ -29,7 +29,7 @@ LOCK_DIR = Path(tempfile.gettempdir()) / 'friction_drive_axis_domain_locks'
 _lease_counter = itertools.count()
 
 
-def lease_domain_id() -> tuple[int, int]:
+def lease_domain_id(ids: range = DOMAIN_IDS) -> tuple[int, int]:
     """
     Lease a ROS domain id that no other process on this machine holds.
 
@@ -41,8 +41,8 @@ def lease_domain_id() -> tuple[int, int]:
     """
     LOCK_DIR.mkdir(exist_ok=True)
     start = os.getpid() * 7 + next(_lease_counter)
-    for step in range(len(DOMAIN_IDS)):
-        domain_id = DOMAIN_IDS[(start + step) % len(DOMAIN_IDS)]
+    for step in range(len(ids)):
+        domain_id = ids[(start + step) % len(ids)]
         try:
             fd = os.open(LOCK_DIR / f'{domain_id}.lock', os.O_CREAT | os.O_RDWR, 0o666)
         except OSError:
@@ -53,7 +53,7 @@ def lease_domain_id() -> tuple[int, int]:
             os.close(fd)
             continue
         return domain_id, fd
-    raise RuntimeError(f'All ROS domain ids {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} are leased.')
+    raise RuntimeError(f'All ROS domain ids {ids.start}..{ids.stop - 1} are leased.')
 
 
 def write_params_file(path: Path, params: Mapping[str, Any], node_name: str = '/**') -> Path:

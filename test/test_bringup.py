@@ -10,7 +10,9 @@ from friction_drive_axis.cli import bringup, launcher, processes
 from friction_drive_axis.cli.common import default_config_path, EXIT_USAGE
 from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
                                                          with_overrides)
+from friction_drive_axis.nodes.graph_client import GraphClient
 import pytest
+from ros_harness import lease_domain_id
 from std_srvs.srv import SetBool, Trigger
 
 NS = '/axis_bringup'
@@ -136,16 +138,16 @@ def test_usage_errors_start_nothing(tmp_path, capsys):
     assert bringup.main(['--params', str(tmp_path / 'missing.yaml')]) == EXIT_USAGE
     assert bringup.main(['--namespace', 'axis']) == EXIT_USAGE
     assert 'must be absolute' in capsys.readouterr().err
-    assert bringup.main(['--domain-id', '102']) == EXIT_USAGE
-    assert '--domain-id must be in 0..101' in capsys.readouterr().err
+    assert bringup.main(['--domain-id', '233']) == EXIT_USAGE
+    assert '--domain-id must be in 0..232' in capsys.readouterr().err
 
 
 def test_a_domain_id_from_the_environment_is_checked_before_anything_starts(
         tmp_path, capsys, monkeypatch):
-    monkeypatch.setenv('ROS_DOMAIN_ID', '171')
+    monkeypatch.setenv('ROS_DOMAIN_ID', '271')
     monkeypatch.setenv('TMPDIR', str(tmp_path))  # nothing may be created there either
     assert bringup.main(['--localhost']) == EXIT_USAGE
-    assert 'ROS_DOMAIN_ID must be in 0..101, got 171' in capsys.readouterr().err
+    assert 'ROS_DOMAIN_ID must be in 0..232, got 271' in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
 
 
@@ -158,3 +160,28 @@ def test_environment_keeps_or_replaces_discovery(tmp_path):
     assert (env['ROS_DOMAIN_ID'], env['ROS_LOCALHOST_ONLY']) == ('9', '1')
     assert 'FASTRTPS_DEFAULT_PROFILES_FILE' not in env
     assert env['ROS_LOG_DIR'] == str(tmp_path)
+
+
+@pytest.mark.ros
+def test_a_domain_id_above_101_is_accepted_with_a_warning(ros_graph, tmp_path):
+    # ROS 2 allows 0..232; 102..232 only risk a collision with Linux's ephemeral ports
+    domain, lease = lease_domain_id(range(150, 160))
+    try:
+        proc = ros_graph.spawn([processes.find_executable('bringup'), '--localhost',
+                                '--domain-id', str(domain), '--no-sequencer', '--no-record',
+                                '--namespace', NS, '--log-dir', str(tmp_path / 'logs')],
+                               own_group=True)
+        client = GraphClient(domain, 'domain_check')
+        try:
+            ready = client.node.create_client(SetBool, f'{NS}/axis_driver/enable').service_is_ready
+            assert client.spin_until(lambda: ready() or proc.poll() is not None, 40.0), \
+                ros_graph.output(proc)
+            assert proc.poll() is None, ros_graph.output(proc)
+        finally:
+            client.close()
+        text = ros_graph.output(proc)
+        assert f'ROS_DOMAIN_ID {domain}' in text and 'is above 101' in text, text
+        os.killpg(proc.pid, signal.SIGINT)
+        assert proc.wait(timeout=30) == 0, ros_graph.output(proc)
+    finally:
+        os.close(lease)

@@ -90,3 +90,17 @@ def test_out_file_holds_exactly_the_closed_loop_run(tmp_path, capsys):
     assert sorted(written.files) == sorted(SIGNALS)
     for name in SIGNALS:
         assert written[name].tobytes() == expected.signals[name].tobytes(), name
+
+
+def test_a_reader_that_stops_early_ends_simulate_quietly():
+    # ``simulate | head -1``: the pipe closes after the first line
+    import subprocess
+    import sys
+    proc = subprocess.Popen([sys.executable, '-m', 'friction_drive_axis.cli.simulate',
+                             '--steps', '40', '--dwell', '0.05'], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.readline()
+    proc.stdout.close()
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err.decode()
+    assert b'Traceback' not in err and b'BrokenPipe' not in err, err.decode()

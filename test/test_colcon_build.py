@@ -15,6 +15,7 @@ PACKAGE = 'friction_drive_axis'
 SOURCE = Path(__file__).resolve().parent.parent
 # Never copied into the workspace: build products, environments, recordings, git.
 IGNORED = ('.git', '.venv', 'build', 'install', 'log', 'runs', '__pycache__', '*.egg-info',
+           'node_modules',
            '.pytest_cache')
 
 
@@ -71,6 +72,8 @@ def test_ament_marker_package_xml_and_config_are_installed(colcon_install):
     config = {path.name for path in (SOURCE / 'config').iterdir() if path.is_file()}
     assert 'fastdds_loopback.xml' in config
     assert {path.name for path in (share / 'config').iterdir()} == config
+    assert (share / 'launch' / 'axis.launch.py').read_bytes() == (
+        SOURCE / 'launch' / 'axis.launch.py').read_bytes()
 
 
 @pytest.mark.slow

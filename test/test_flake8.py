@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def lint_paths() -> list[str]:
     """Return what the linters check: never .venv, build/, install/ or runs/."""
-    candidates = ('friction_drive_axis', 'test', 'bench', 'setup.py')
+    candidates = ('friction_drive_axis', 'test', 'bench', 'launch', 'setup.py')
     return [str(ROOT / name) for name in candidates if (ROOT / name).exists()]
 
 

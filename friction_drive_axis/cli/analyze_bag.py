@@ -29,7 +29,7 @@ from friction_drive_axis.analysis.report import (format_summary, format_table, p
 from friction_drive_axis.analysis.steps import Analysis, analyze_run
 from friction_drive_axis.analysis.timing import loop_timing
 from friction_drive_axis.bag.reader import BagWarning
-from friction_drive_axis.cli.common import dump_json, EXIT_OK, fail
+from friction_drive_axis.cli.common import closed_pipe_is_quiet, dump_json, EXIT_OK, fail
 from friction_drive_axis.errors import AxisError
 
 PROG = 'analyze_bag'
@@ -94,6 +94,7 @@ def _analyze(path: str, args: argparse.Namespace) -> Analysis:
     return analyze_run(run, args.ignore_events, not args.no_nominal)
 
 
+@closed_pipe_is_quiet
 def main(argv: Optional[List[str]] = None) -> int:
     """Analyze a bag; return the exit code."""
     args = build_parser().parse_args(argv)

@@ -5,11 +5,13 @@ Tools follow ros2cli's shape: ``main(argv=None) -> int``; a user error is one se
 stderr and exit code 2; success is 0.
 """
 
+import functools
 import json
 import math
+import os
 from pathlib import Path
 import sys
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import load_params_file
@@ -38,6 +40,26 @@ def fail(prog: str, message: str, code: int = EXIT_USAGE) -> int:
     """Print one sentence on stderr and return the exit code to use."""
     print(f'{prog}: {message}', file=sys.stderr)
     return code
+
+
+def closed_pipe_is_quiet(main: Callable[..., int]) -> Callable[..., int]:
+    """
+    Wrap a tool's ``main`` so that a reader that stops early (``simulate | head``) ends it quietly.
+
+    The output left unwritten goes to /dev/null (Python would otherwise report the broken pipe
+    again at exit), and the exit code is 0: the reader asked for no more.
+    """
+    @functools.wraps(main)
+    def wrapped(*args: Any, **kwargs: Any) -> int:
+        try:
+            code = main(*args, **kwargs)
+            sys.stdout.flush()
+            return code
+        except BrokenPipeError:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            return EXIT_OK
+    return wrapped
 
 
 def jsonable(value: Any) -> Any:

@@ -8,7 +8,8 @@ import argparse
 import sys
 from typing import List, Optional
 
-from friction_drive_axis.cli.common import dump_json, EXIT_OK, fail, load_config
+from friction_drive_axis.cli.common import (closed_pipe_is_quiet, dump_json, EXIT_OK, fail,
+                                            load_config)
 from friction_drive_axis.core.design import design_report, report_as_dict
 from friction_drive_axis.errors import ConfigurationError
 
@@ -23,6 +24,7 @@ def format_table(rows) -> str:
     return '\n'.join(lines)
 
 
+@closed_pipe_is_quiet
 def main(argv: Optional[List[str]] = None) -> int:
     """Print the design report; return the exit code."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.strip().splitlines()[0])

@@ -26,18 +26,17 @@ from friction_drive_axis.cli.common import (default_config_path, EXIT_FAILURE, E
                                             EXIT_OK, fail)
 from friction_drive_axis.core.config.params_file import load_params_file
 from friction_drive_axis.errors import AxisError
+from friction_drive_axis.interface import NODES
 
 PROG = 'bringup'
 #: (label, executable) of the processes, in start order
-NODES = (('driver', 'driver'), ('controller', 'controller'), ('sequencer', 'step_sequencer'))
-RECORDER = ('recorder', 'recorder')
 #: how often output is copied and the children are checked [s]
 POLL_S = 0.05
 #: how long a job gets to return once stop is set [s]
 JOB_JOIN_S = 30.0
 
 #: width of the widest label, for aligned output
-_LABEL_WIDTH = max(len(name) for name, _ in NODES + (RECORDER, (PROG, '')))
+_LABEL_WIDTH = max(len(name) for name in [n.label for n in NODES] + [PROG])
 
 Job = Callable[['ProcessGroup', threading.Event], int]
 
@@ -170,8 +169,9 @@ def make_env(localhost: bool, domain_id: Optional[int], log_dir: Path,
 
 def node_list(args: Any) -> List[Tuple[str, str]]:
     """Return the (label, executable) pairs to start."""
-    nodes = [n for n in NODES if not (args.no_sequencer and n[1] == 'step_sequencer')]
-    return nodes + ([RECORDER] if args.record else [])
+    skip = {'sequencer'} if args.no_sequencer else set()
+    skip |= set() if args.record else {'recorder'}
+    return [(n.label, n.executable) for n in NODES if n.label not in skip]
 
 
 def bring_up(args: Any, job: Optional[Job] = None,
@@ -199,9 +199,13 @@ def bring_up(args: Any, job: Optional[Job] = None,
         except ValueError:
             return fail(PROG, f'ROS_DOMAIN_ID must be an integer, got '
                         f'{os.environ["ROS_DOMAIN_ID"]!r}')
-    if not 0 <= domain_id <= 101:
-        source = '--domain-id' if args.domain_id is not None else 'ROS_DOMAIN_ID'
-        return fail(PROG, f'{source} must be in 0..101, got {domain_id}')
+    source = '--domain-id' if args.domain_id is not None else 'ROS_DOMAIN_ID'
+    if not 0 <= domain_id <= processes.DOMAIN_ID_MAX:
+        return fail(PROG, f'{source} must be in 0..{processes.DOMAIN_ID_MAX}, got {domain_id}')
+    if domain_id > processes.DOMAIN_ID_SAFE_MAX:
+        out.write(f'[{PROG}] warning: {source} {domain_id} is above '
+                  f'{processes.DOMAIN_ID_SAFE_MAX}: its ports can collide with the Linux '
+                  'ephemeral ports (32768-60999), which makes discovery fail at random\n')
     nodes = node_list(args)
     for _, executable in nodes:
         try:

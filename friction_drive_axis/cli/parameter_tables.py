@@ -8,6 +8,7 @@ that the shipped file is current.
 import sys
 from typing import List, Optional
 
+from friction_drive_axis.cli.common import closed_pipe_is_quiet
 from friction_drive_axis.core.config.can import CanConfig
 from friction_drive_axis.core.config.controller import ControllerConfig
 from friction_drive_axis.core.config.design import DesignConfig
@@ -45,6 +46,7 @@ def render() -> str:
     return '\n'.join(parts)
 
 
+@closed_pipe_is_quiet
 def main(argv: Optional[List[str]] = None) -> int:
     """Print the document; return 0."""
     sys.stdout.write(render())

@@ -23,6 +23,10 @@ from friction_drive_axis.share import executables_dir, loopback_profile_path
 PathLike = Union[str, os.PathLike]
 
 RMW_IMPLEMENTATION = 'rmw_fastrtps_cpp'
+#: the largest ROS_DOMAIN_ID ROS 2 allows; above DOMAIN_ID_SAFE_MAX a domain's UDP ports can
+#: collide with Linux's ephemeral ports (32768-60999), so it works but may fail at random
+DOMAIN_ID_MAX = 232
+DOMAIN_ID_SAFE_MAX = 101
 
 # Variables that would override or widen the discovery set up by the loopback profile.
 _DISCOVERY_OVERRIDES = (
@@ -36,13 +40,13 @@ def ros_env(domain_id: int, log_dir: PathLike, base: Optional[Mapping[str, str]]
     """
     Return an environment for ROS processes that keeps DDS on the loopback interface.
 
-    :param domain_id: ``ROS_DOMAIN_ID``, 0..101.
+    :param domain_id: ``ROS_DOMAIN_ID``, 0..232 (see :data:`DOMAIN_ID_MAX`).
     :param log_dir: ``ROS_LOG_DIR`` (created if missing), so nothing writes to ``~/.ros/log``.
     :param base: environment to start from; ``os.environ`` when ``None``.
     :param profile: Fast DDS XML profile; the shipped loopback profile when ``None``.
     """
-    if not 0 <= domain_id <= 101:
-        raise ValueError(f'ROS_DOMAIN_ID must be in 0..101, got {domain_id}.')
+    if not 0 <= domain_id <= DOMAIN_ID_MAX:
+        raise ValueError(f'ROS_DOMAIN_ID must be in 0..{DOMAIN_ID_MAX}, got {domain_id}.')
     env = dict(os.environ if base is None else base)
     for name in _DISCOVERY_OVERRIDES:
         env.pop(name, None)

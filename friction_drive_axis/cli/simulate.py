@@ -19,7 +19,8 @@ import time
 from typing import Any, Dict, List, Optional
 
 from friction_drive_axis.analysis.step_table import metrics_table
-from friction_drive_axis.cli.common import dump_json, EXIT_OK, fail, load_config
+from friction_drive_axis.cli.common import (closed_pipe_is_quiet, dump_json, EXIT_OK, fail,
+                                            load_config)
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.config.schema import to_flat
@@ -91,6 +92,7 @@ def config_summary(config: AxisConfig, controller: str) -> Dict[str, Any]:
     }
 
 
+@closed_pipe_is_quiet
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the simulation; return the exit code."""
     args = build_parser().parse_args(argv)
