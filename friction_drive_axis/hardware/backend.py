@@ -3,8 +3,10 @@ The one small interface every axis backend implements.
 
 Template methods (python-can's ``BusABC.recv`` -> ``_recv_internal`` pattern): the public
 methods check state, clamp, run the watchdog and count; subclasses implement only
-``_open``, ``_close``, ``_read``, ``_write_command`` and ``_stop_output``. The driver node
-talks to this interface only, so a backend is a drop-in.
+``_open``, ``_close``, ``_read``, ``_write_command`` and ``_stop_output``, and, where the device
+has its own power state (a CiA 402 drive), the hooks ``_enable`` and ``_disable``. The driver
+node talks to this interface only, so a backend is a drop-in. A backend with a simulated device
+offers that device's faults (:meth:`AxisBackend.fault_menu`, :mod:`.fault_injection`).
 
 The tick contract (shared with the plant): :meth:`read` returns the feedback of the current
 tick; :meth:`write_command` holds a force for one period. Time is handed in (``now_s``,
@@ -20,7 +22,8 @@ from typing import Dict, Optional
 from friction_drive_axis.core.config.driver import DriverConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.actuator import ForceDac
-from friction_drive_axis.errors import BackendStateError
+from friction_drive_axis.errors import BackendError, BackendStateError, ConfigurationError
+from friction_drive_axis.hardware.fault_injection import FAULT_PARAMETER, FaultMenu
 
 
 @dataclass(frozen=True)
@@ -100,16 +103,24 @@ class AxisBackend(ABC):
         Let commands through; the watchdog arms at the first command after this.
 
         :raises BackendStateError: when closed or while a fault is latched.
+        :raises BackendError: the device refused (``_enable``): the fault ``enable refused``
+            is latched and the output stays off.
         """
         self._require_open()
         if self.fault is not None:
             raise BackendStateError(f'fault latched ({self.fault}): call reset_fault first')
+        try:
+            self._enable()
+        except BackendError as err:
+            self.trip(f'enable refused: {err}')
+            raise
         self._enabled = True
         self._last_command_s = None
 
     def disable(self) -> None:
         """Zero the output from the next period on."""
         self._enabled = False
+        self._disable()
 
     def trip(self, reason: str) -> None:
         """Latch a fault and zero the output now."""
@@ -204,6 +215,38 @@ class AxisBackend(ABC):
         if not self._is_open:
             raise BackendStateError(f'{self.name} backend is not open')
 
+    # -- fault injection into a simulated device -----------------------------------------------
+    def fault_menu(self) -> Optional[FaultMenu]:
+        """Return the faults the backend's simulated device offers (None: no such device)."""
+        return None
+
+    def check_fault(self, name: str, value: str = '') -> None:
+        """
+        Check a fault to inject (``name`` ``''``: none) without injecting it.
+
+        :raises ConfigurationError: no simulated device, an unknown fault or a bad value.
+        """
+        menu = self.fault_menu()
+        if menu is None:
+            if name:
+                raise ConfigurationError(FAULT_PARAMETER, f'{name} {value}'.strip(),
+                                         f"'' (the {self.name} backend has no simulated device "
+                                         'to inject faults into)')
+            return
+        menu.check(name, value)
+
+    def inject_fault(self, name: str, value: str = '') -> None:
+        """
+        Inject a fault into the simulated device (``name`` ``''``: heal what it can heal).
+
+        :raises ConfigurationError: as :meth:`check_fault`.
+        """
+        self.check_fault(name, value)
+        menu = self.fault_menu()
+        if menu is not None:
+            menu.inject(name, value)
+            self.counters['injected_faults'] += bool(name)
+
     # -- what a backend implements -------------------------------------------------------------
     @abstractmethod
     def _open(self) -> None:
@@ -224,6 +267,12 @@ class AxisBackend(ABC):
     @abstractmethod
     def _stop_output(self) -> None:
         """Zero the actuator output immediately (estop, watchdog, close)."""
+
+    def _enable(self) -> None:
+        """Bring the device to where it applies commands (raise BackendError if it refuses)."""
+
+    def _disable(self) -> None:
+        """Take the device out of applying commands (called open or closed; never raises)."""
 
     def _diagnostics(self) -> Dict[str, str]:
         """Backend-specific key/values (CAN counters, ...)."""

@@ -1,8 +1,9 @@
 """
 The lazy registry of axis backends: a backend's module is imported only when asked for.
 
-``make_backend('sim', ...)`` never imports python-can; the CAN backend is imported only when
-asked for (python-can's ``can/interfaces/__init__.py`` BACKENDS pattern).
+``make_backend('sim', ...)`` never imports python-can; the CAN backend (and the CANopen one,
+with the canopen library) is imported only when asked for (python-can's
+``can/interfaces/__init__.py`` BACKENDS pattern).
 """
 
 from importlib import import_module
@@ -16,6 +17,7 @@ from friction_drive_axis.errors import ConfigurationError
 BACKENDS: Dict[str, Tuple[str, str]] = {
     'sim': ('friction_drive_axis.hardware.sim_backend', 'SimBackend'),
     'can': ('friction_drive_axis.hardware.can.backend', 'CanBackend'),
+    'canopen': ('friction_drive_axis.hardware.cia402.backend', 'CanopenBackend'),
 }
 
 

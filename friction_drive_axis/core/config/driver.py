@@ -1,19 +1,57 @@
 """The hardware driver node (``axis_driver``) and its cross-check against the shared section."""
 
 from dataclasses import dataclass
+import re
+from typing import Tuple
 
 from friction_drive_axis.core.config.can import CanConfig, check_can
+from friction_drive_axis.core.config.canopen import CanopenConfig, check_canopen
 from friction_drive_axis.core.config.plant import PlantConfig
 from friction_drive_axis.core.config.schema import param, Section, section
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.errors import ConfigurationError
 
 
+_FAULT_NAME = re.compile(r'[a-z][a-z0-9_]*')
+
+
+def split_fault(text: str) -> Tuple[str, str]:
+    """
+    Split a fault to inject, ``'NAME [VALUE]'``, into its name and value.
+
+    :param text: e.g. ``'emcy 0x2310'``, ``'lost_sync 10'``, ``'heartbeat_loss'``; ``''`` (or
+        ``'none'``) is no fault.
+    :returns: ``(name, value)``, both stripped; ``('', '')`` for no fault.
+    :raises ConfigurationError: a name that is not a lower-case identifier.
+    """
+    name, _, value = text.strip().partition(' ')
+    if name in ('', 'none'):
+        return '', ''
+    if not _FAULT_NAME.fullmatch(name):
+        raise ConfigurationError('fault', text, "'NAME [VALUE]' with a lower-case NAME, e.g. "
+                                 "'emcy 0x2310' ('' = none)")
+    return name, value.strip()
+
+
+@dataclass(frozen=True)
+class SimulatedDeviceConfig(Section):
+    """Fault injection into a simulated device (the backends' simulated drive or module)."""
+
+    fault: str = param('', "Fault to inject into the simulated device, 'NAME [VALUE]' (e.g. "
+                       "'emcy 0x2310'; '' = none: heals what a device can heal); read at "
+                       'start-up and live; refused by a backend without a simulated device')
+
+    def check(self) -> None:
+        """Require the ``'NAME [VALUE]'`` form."""
+        split_fault(self.fault)
+
+
 @dataclass(frozen=True)
 class DriverConfig(Section):
     """The hardware driver node (``axis_driver``)."""
 
-    backend: str = param('sim', 'Hardware backend', choices=('sim', 'can'), read_only=True)
+    backend: str = param('sim', 'Hardware backend', choices=('sim', 'can', 'canopen'),
+                         read_only=True)
     watchdog_timeout_s: float = param(0.1, 'Wall time without a command before the output is '
                                       'zeroed and a fault latched', unit='s', low=1e-3,
                                       high=10.0)
@@ -26,6 +64,8 @@ class DriverConfig(Section):
                                         high=60.0)
     plant: PlantConfig = section(PlantConfig)
     can: CanConfig = section(CanConfig)
+    canopen: CanopenConfig = section(CanopenConfig)
+    sim: SimulatedDeviceConfig = section(SimulatedDeviceConfig)
 
 
 def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
@@ -33,8 +73,8 @@ def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
     Cross-check the driver against the shared section.
 
     :raises ConfigurationError: servo period not shorter than tau_sys (paper eq. 7), a force
-        limit above what the DAC can command, a start outside the travel limits, or CAN
-        settings that do not fit the clock mode.
+        limit above what the DAC can command, a start outside the travel limits, or CAN /
+        CANopen settings that do not fit the clock mode and servo rate.
     """
     tau = driver.plant.tau_sys_s
     if shared.dt_s >= tau:
@@ -52,3 +92,5 @@ def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
                                  f'{shared.position_max_m!r}] m')
     if driver.backend == 'can':
         check_can(shared.clock_mode, driver.can)
+    elif driver.backend == 'canopen':
+        check_canopen(shared, driver.canopen)

@@ -1,0 +1,344 @@
+"""
+The ``canopen`` backend: a CiA 402 servo drive in cyclic synchronous torque (mode 10).
+
+What each backend call does on the drive (by SDO unless said; the lifecycle mapping the
+lifecycle driver will use is in brackets):
+
+=====================  ========================================================================
+``open()``             [configure] connect, NMT pre-operational, identity, settings, PDO
+                       mapping written and read back, state machine to switched on, NMT start
+``enable()``           [activate] enable operation 0x000F (from fault: reset edge 0x0080, then
+                       0x0006, 0x0007, 0x000F), confirmed by the statusword
+``disable()``          [deactivate] disable operation 0x0007 (switched on: no torque)
+``trip()``, estop,     the drive's quick stop 0x0002 at once (0x605A decides how it stops),
+watchdog, travel       and in every RPDO until enabled again
+``close()``            [cleanup] 0x0007, NMT pre-operational, disconnect
+each tick              ``write_command``: RPDO1 (controlword, target code), then the SYNC;
+                       ``read``: the TPDO1 answering it (lockstep: waited for; realtime: the
+                       latest) with statusword, position actual 0x6064 (counts), 0x6077
+=====================  ========================================================================
+
+The first read after open (no SYNC sent yet) samples 0x6064 and 0x6041 by SDO, so opening,
+enabling and a fault reset never advance the drive: with the simulated drive a lockstep run
+reproduces the ``sim`` backend bit for bit (integer counts and target codes both ways) when the
+target's step equals the DAC model's (:mod:`.scaling` refuses anything else).
+
+Faults, each latched with its reason (output zero by quick stop) and counted as ``canopen_*``:
+an EMCY (``drive EMCY 0x2310 (...)``, the code in diagnostics), the statusword's fault bit
+(0x603F read by SDO), the drive leaving operation enabled, lost SYNC answers (lockstep:
+``BackendTimeoutError`` per read, trip after ``stale_periods``; realtime: SYNCs without an
+answer), heartbeat loss or an NMT state change, and at ``open()`` an SDO abort or timeout
+(``BackendError``, the backend stays closed). A drive that refuses operation enabled trips
+``enable refused: ...``. Lateness of the in-process simulated drive (its thread starved on a
+loaded machine) is not silence: the wait goes on, at most ``open_timeout_s`` per read.
+"""
+
+import logging
+import queue
+import time
+from typing import Dict, Optional, Tuple
+
+import can
+import canopen
+
+from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.plant.model import FrictionDrivePlant
+from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
+from friction_drive_axis.hardware.backend import AxisBackend
+from friction_drive_axis.hardware.can.layout import frame_bits_worst_case
+from friction_drive_axis.hardware.cia402.drive_link import DriveLink, NMT_OPERATIONAL
+from friction_drive_axis.hardware.cia402.scaling import (force_resolution, per_mille_force_n,
+                                                         TargetScaling)
+from friction_drive_axis.hardware.cia402.sim_drive import SimulatedDrive402
+from friction_drive_axis.hardware.cia402.state_machine import (
+    CW_DISABLE_OPERATION, CW_ENABLE_OPERATION, CW_QUICK_STOP, FAULT_STATES, State, state_of)
+from friction_drive_axis.hardware.fault_injection import FaultMenu
+from friction_drive_axis.share import config_path
+
+_LOG = logging.getLogger(__name__)
+#: the EDS of the simulated drive, in the package's config/
+SHIPPED_EDS = 'cia402_cst.eds'
+#: the sample (counts, statusword, torque actual per mille) the backend holds
+Sample = Tuple[int, int, int]
+
+
+class CanopenBackend(AxisBackend):
+    """
+    One axis behind a CiA 402 drive in CST (or the simulated one on the virtual bus).
+
+    :param shared: servo rate, clock mode, DAC model (must equal the drive's step), encoder.
+    :param driver: force limit, watchdog, ``canopen.*`` and (simulated drive) ``plant.*``.
+    :raises ConfigurationError: a drive step that differs from the DAC model, a simulated drive
+        on a bus other than ``virtual``, or a cycle the bus cannot carry.
+    """
+
+    name = 'canopen'
+
+    def __init__(self, shared: SharedConfig, driver: DriverConfig) -> None:
+        super().__init__(shared, driver)
+        cfg = self.config = driver.canopen
+        if cfg.simulated_drive and cfg.interface != 'virtual':
+            raise ConfigurationError('canopen.simulated_drive', True,
+                                     "false unless canopen.interface is 'virtual' (the "
+                                     'simulated drive runs in-process)')
+        if cfg.target == 'torque':
+            self.scaling = TargetScaling.per_mille(cfg.rated_torque_mnm, cfg.roller_radius_m)
+        else:
+            self.scaling = TargetScaling.current(cfg.target_index, cfg.target_subindex,
+                                                 cfg.target_type, cfg.target_unit_a,
+                                                 shared.force_constant_n_per_a)
+        self.scaling.check_against(self.dac)
+        self.resolution = force_resolution(self.scaling, self.dac,
+                                           driver.plant.contact_stiffness_n_per_m)
+        (_LOG.warning if self.resolution.coarse else _LOG.info)(
+            'canopen backend: %s', self.resolution.statement)
+        self.lockstep = shared.clock_mode == 'lockstep'
+        self._driver_sync = cfg.sync_source == 'driver'
+        eds = cfg.eds_file or str(config_path(SHIPPED_EDS))
+        self.link = DriveLink(cfg, eds, self.scaling)
+        rx_bytes = 2 + self.scaling.bits // 8
+        tx_bytes = 6 + 2 * cfg.map_torque_actual
+        #: worst-case (bit-stuffed) share of the bus SYNC + RPDO1 + TPDO1 take per period
+        self.bus_load = shared.rate_hz / cfg.bitrate * sum(
+            frame_bits_worst_case(n) for n in (0, rx_bytes, tx_bytes))
+        if self.bus_load > 1.0 and cfg.interface != 'virtual':
+            raise ConfigurationError('canopen.bitrate', cfg.bitrate,
+                                     f'enough for SYNC, RPDO and TPDO each period at '
+                                     f'{shared.rate_hz:g} Hz (worst case '
+                                     f'{100.0 * self.bus_load:.0f} % of the bus)')
+        self.drive: Optional[SimulatedDrive402] = None
+        if cfg.simulated_drive:
+            self.drive = SimulatedDrive402(
+                eds, cfg.node_id, FrictionDrivePlant(driver.plant, shared),
+                fine_unit_a=cfg.target_unit_a, channel=cfg.channel, interface=cfg.interface)
+        self._counts_m = shared.encoder.effective[1]
+        self._tick = 0                      # SYNCs sent (realtime periodic: TPDOs received)
+        self._pending = 0                   # SYNCs not yet answered
+        self._syncs_sent = 0                # what the simulated drive must have taken
+        self._answers_base = self._tpdos_base = 0
+        self._timeouts = 0
+        self._code = 0                      # target code of the last RPDO
+        self._cw = CW_DISABLE_OPERATION     # controlword of the RPDOs while not enabled
+        self._sample: Optional[Sample] = None
+        self._seen_operational = False
+        self._last_check_s = time.monotonic()
+        self._resumed_s = 0.0
+        self.drive_error_code = 0
+        self.last_emcy = ''
+
+    # -- lifecycle: open = configure, enable = activate ----------------------------------------
+    def _open(self) -> None:
+        link = self.link
+        link.connect()
+        if self.drive is not None:
+            try:
+                self.drive.start()
+            except (can.CanError, OSError, ValueError) as err:
+                link.disconnect()
+                raise BackendError(f'cannot start the simulated CiA 402 drive: {err}') from err
+        self._sample = None
+        self._pending = self._timeouts = 0
+        self._syncs_sent = self.drive.syncs_done if self.drive is not None else 0
+        self._answers_base = link.answers
+        self._tpdos_base = self.drive.tpdos_sent if self.drive is not None else 0
+        self._seen_operational = False
+        self._last_check_s = time.monotonic()
+        try:
+            link.configure(self.shared.dt_s, self.lockstep)
+            link.walk(State.SWITCHED_ON, 0)
+            self._cw = CW_DISABLE_OPERATION
+            link.start(None if self._driver_sync else self.shared.dt_s)
+        except BackendError:
+            self._close()
+            raise
+
+    def _close(self) -> None:
+        self.link.disconnect()
+        if self.drive is not None:
+            self.drive.stop()
+        self.link.drain()
+
+    def _enable(self) -> None:
+        """Enable operation (transition 4; through fault reset, 2 and 3 when needed)."""
+        sw = self.link.walk(State.OPERATION_ENABLED, self._cw)
+        if self._sample is not None:
+            self._sample = (self._sample[0], sw, self._sample[2])
+        self._cw = CW_ENABLE_OPERATION
+
+    def _disable(self) -> None:
+        """Disable operation (transition 5): no torque, the power stage stays ready."""
+        self._cw = CW_DISABLE_OPERATION
+        if self.is_open and self.fault is None:
+            try:
+                self.link.walk(State.SWITCHED_ON, CW_ENABLE_OPERATION)
+            except BackendError as err:
+                self.trip(f'disable: {err}')
+
+    def _stop_output(self) -> None:
+        """Zero the torque now: quick stop on a fault, disable operation otherwise (SDO)."""
+        self._code = 0
+        self._cw = CW_QUICK_STOP if self.fault is not None else CW_DISABLE_OPERATION
+        if self.link.network is None:
+            return
+        try:
+            self.link.write(0x6040, None, self._cw)
+        except BackendError:
+            self.counters['canopen_stop_errors'] += 1
+
+    def fault_menu(self) -> Optional[FaultMenu]:
+        """Return the simulated drive's faults (None with a real drive)."""
+        return self.drive.faults() if self.drive is not None else None
+
+    # -- the tick ------------------------------------------------------------------------------
+    def _write_command(self, force_n: float) -> float:
+        code = self.dac.code(force_n) if self.enabled else 0
+        self._code = code
+        try:
+            self.link.send_cycle(CW_ENABLE_OPERATION if self.enabled else self._cw, code,
+                                 self._driver_sync)
+        except can.CanError as err:
+            self.counters['canopen_bus_errors'] += 1
+            self.trip('CAN bus error')
+            raise BackendError(f'CAN send failed: {err}') from err
+        if self._driver_sync:
+            self._tick += 1
+            self._pending += 1
+            self._syncs_sent += 1
+        return self.dac.force_n(code)
+
+    def _read(self):
+        self._check_async()
+        if self._sample is None and not self._pending:
+            self._sample = self._sample_by_sdo()
+        elif self.lockstep:
+            self._await_answers()
+        else:
+            self._take_latest()
+        counts, sw, _ = self._sample
+        self._check_statusword(sw)
+        on = state_of(sw) is State.OPERATION_ENABLED
+        applied = self.dac.force_n(self._code) if on else 0.0
+        return counts, self._tick, applied, counts * self._counts_m
+
+    def _sample_by_sdo(self) -> Sample:
+        counts = self.link.read(0x6064)
+        return counts, self.link.read(0x6041), 0
+
+    def _decode(self, data: bytes) -> Sample:
+        values = dict(zip(self.link.tx_indices, self.link.tx_struct.unpack(data)))
+        return values[0x6064], values[0x6041], values.get(0x6077, 0)
+
+    def _await_answers(self) -> None:
+        """Wait for the TPDO of every SYNC sent (in order; a late one is an older sample)."""
+        cfg = self.config
+        grace = cfg.open_timeout_s
+        while self._pending:
+            try:
+                data = self.link.rx.get(timeout=cfg.feedback_timeout_s)
+            except queue.Empty:
+                if not self.link.rx.empty():
+                    continue    # it came as the wait timed out (this thread woke late)
+                if grace > 0.0 and self._drive_late():
+                    self.counters['canopen_drive_late'] += 1
+                    grace -= cfg.feedback_timeout_s
+                    continue
+                self._pending = 0
+                self._stale(f'no TPDO within {cfg.feedback_timeout_s!r} s of the SYNC')
+            self._pending -= 1
+            self._sample = self._decode(data)
+        self._timeouts = 0
+
+    def _drive_late(self) -> bool:
+        """Tell whether the in-process simulated drive has not yet handled what was sent."""
+        d = self.drive
+        return d is not None and d.running and (
+            d.syncs_done < self._syncs_sent
+            or d.tpdos_sent - self._tpdos_base > self.link.answers - self._answers_base)
+
+    def _take_latest(self) -> None:
+        fresh = False
+        while True:
+            try:
+                data = self.link.rx.get_nowait()
+            except queue.Empty:
+                break
+            self._sample = self._decode(data)
+            fresh = True
+            if not self._driver_sync:
+                self._tick += 1
+        if fresh:
+            self._pending = self._timeouts = 0
+        elif self._pending > self.config.stale_periods:
+            self._stale(f'{self._pending} SYNCs without a TPDO', trip=True)
+
+    def _stale(self, why: str, trip: bool = False) -> None:
+        """Count a read without its answer; trip after ``stale_periods`` (or if ``trip``)."""
+        self.counters['canopen_feedback_timeouts'] += 1
+        self._timeouts += 1
+        if (trip or self._timeouts >= self.config.stale_periods) and self.fault is None:
+            self.trip('drive not answering SYNC')
+        raise BackendTimeoutError(f'CANopen feedback stale: {why}')
+
+    # -- asynchronous news: EMCY, heartbeat, statusword ----------------------------------------
+    def _check_async(self) -> None:
+        link, cfg = self.link, self.config
+        while link.emcy:
+            entry = link.emcy.popleft()
+            if entry.code & 0xFF00:     # 0x00xx: error reset / no error
+                self.drive_error_code = entry.code
+                self.last_emcy = str(entry)
+                self.counters['canopen_emcy'] += 1
+                self.trip(f'drive EMCY 0x{entry.code:04X} ({entry.get_desc() or "?"})')
+        now = time.monotonic()
+        if now - self._last_check_s > 0.5 * cfg.heartbeat_timeout_s:
+            self._resumed_s = now   # this thread was stalled: the heartbeat gets its time again
+        self._last_check_s = now
+        t, state = link.heartbeat
+        age = now - max(t, self._resumed_s)
+        if state == NMT_OPERATIONAL:
+            self._seen_operational = True
+        if self.fault is not None:
+            return
+        if age > cfg.heartbeat_timeout_s:
+            self.counters['canopen_heartbeat_timeouts'] += 1
+            self.trip(f'drive heartbeat lost ({(now - t) * 1e3:.0f} ms)')
+        elif self._seen_operational and state is not None and state != NMT_OPERATIONAL:
+            self.trip(f'drive NMT state {canopen.nmt.NMT_STATES.get(state, state)}')
+
+    def _check_statusword(self, sw: int) -> None:
+        state = state_of(sw)
+        if state in FAULT_STATES and self.fault is None:
+            try:
+                self.drive_error_code = self.link.read(0x603F)
+            except BackendError:
+                self.counters['canopen_sdo_errors'] += 1
+            self.trip(f'drive fault 0x{self.drive_error_code:04X} (statusword 0x{sw:04X})')
+        elif self.enabled and state is not State.OPERATION_ENABLED:
+            self.trip(f'drive left operation enabled (statusword 0x{sw:04X})')
+
+    # -- diagnostics ---------------------------------------------------------------------------
+    def _diagnostics(self) -> Dict[str, str]:
+        cfg, s = self.config, self._sample
+        state = state_of(s[1]) if s else None
+        _, nmt = self.link.heartbeat
+        out = {'canopen_node_id': str(cfg.node_id), 'canopen_interface': cfg.interface,
+               'canopen_channel': cfg.channel, 'canopen_bitrate': str(cfg.bitrate),
+               'canopen_drive': 'simulated' if self.drive is not None else 'external',
+               'canopen_sync_source': cfg.sync_source,
+               'canopen_target': f'0x{self.scaling.index:04X}',
+               'canopen_force_per_code_n': repr(self.scaling.force_per_code_n),
+               'canopen_force_resolution': self.resolution.statement,
+               'canopen_bus_load_worst_case': f'{self.bus_load:.3f}',
+               'canopen_statusword': f'0x{s[1]:04X}' if s else '',
+               'canopen_state': state.value if state else '',
+               'canopen_torque_actual_n': repr(per_mille_force_n(
+                   s[2], cfg.rated_torque_mnm, cfg.roller_radius_m)) if s else '',
+               'canopen_error_code': f'0x{self.drive_error_code:04X}',
+               'canopen_last_emcy': self.last_emcy,
+               'canopen_nmt': canopen.nmt.NMT_STATES.get(nmt, '') if nmt is not None else '',
+               'canopen_not_written': ' '.join(self.link.skipped)}
+        if self.drive is not None:
+            out.update({f'canopen_drive_{k}': str(v)
+                        for k, v in sorted(self.drive.counters.items())})
+        return out
