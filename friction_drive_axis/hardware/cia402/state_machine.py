@@ -172,7 +172,7 @@ class DeviceStateMachine:
             self._go(1, State.SWITCH_ON_DISABLED)
 
     def fault(self) -> None:
-        """Enter fault reaction (13), then fault (14): an internal fault, no torque."""
+        """Go through fault reaction active into the fault state, transitions 13 and 14."""
         if self.state not in FAULT_STATES:
             self._go(13, State.FAULT_REACTION_ACTIVE)
             self._go(14, State.FAULT)
