@@ -149,7 +149,7 @@ class CanopenBackend(AxisBackend):
             link.walk(State.SWITCHED_ON, 0)
             self._cw = CW_DISABLE_OPERATION
             link.start(None if self._driver_sync else self.shared.dt_s)
-        except BackendError:
+        except (BackendError, ConfigurationError):
             self._close()
             raise
 

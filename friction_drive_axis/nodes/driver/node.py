@@ -9,7 +9,11 @@ between them). Topics, services and clock modes are documented in the README; in
   (lockstep: t_k of the tick just published) and ``/diagnostics``;
 * subscribes ``joint_command`` (effort = force [N], stamp = the state it answers);
 * services ``~/enable`` (SetBool), ``~/estop``, ``~/reset_fault``, ``~/set_zero`` (Trigger);
-  every refusal is a clean response with ``success = False`` and the reason.
+  every refusal is a clean response with ``success = False`` and the reason;
+* parameter ``sim.fault``: a fault injected into the backend's simulated device, at start-up
+  (before the backend opens) and on every set (``AxisBackend.inject_fault``); refused with the
+  reason by a backend without one. A backend that cannot open ends the process with one
+  sentence and exit code 1.
 
 In lockstep the first tick waits until the loop partners are matched - the controller's
 joint_command publisher, a subscriber of ``enabled``, ``start_subscribers`` joint_states
@@ -27,9 +31,9 @@ from typing import List, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
-from friction_drive_axis.core.config.driver import check_driver, DriverConfig
+from friction_drive_axis.core.config.driver import check_driver, DriverConfig, split_fault
 from friction_drive_axis.core.config.shared import SharedConfig
-from friction_drive_axis.errors import AxisError
+from friction_drive_axis.errors import AxisError, BackendError
 from friction_drive_axis.hardware.backend import Feedback
 from friction_drive_axis.hardware.registry import make_backend
 from friction_drive_axis.interface import (CLOCK, DIAGNOSTICS, DRIVER_NODE, ENABLED, JOINT_COMMAND,
@@ -53,7 +57,9 @@ HOUSEKEEPING_S = 0.01
 #: lockstep: the match must be stable this long before tick 0 [s]
 DISCOVERY_SETTLE_S = 0.3
 #: driver parameters that may change while running; every other one is fixed at start-up
-LIVE_PARAMETERS = ('watchdog_timeout_s', 'force_limit_n', 'diagnostics_period_s')
+LIVE_PARAMETERS = ('watchdog_timeout_s', 'force_limit_n', 'diagnostics_period_s', 'sim.fault')
+#: the parameter that injects a fault into a simulated device
+FAULT_PARAMETER = 'sim.fault'
 #: loop counters always present in the diagnostics
 LOOP_COUNTERS = ('commands', 'late_commands', 'stale_commands', 'ignored_commands',
                  'bad_commands', 'republished', 'backend_errors')
@@ -79,6 +85,9 @@ class AxisDriverNode(ClosingNode):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # core objects
         self.backend = make_backend(shared, config)
+        self.backend.inject_fault(*split_fault(config.sim.fault))  # before the device starts
+        self.add_on_set_parameters_callback(self._check_fault)
+        self.add_post_set_parameters_callback(self._inject_fault)
         self.backend.open()
         self.loop = ServoLoop(self.backend, self.lockstep, self._now_ns, self._publish_state,
                               self._publish_enabled)
@@ -263,6 +272,21 @@ class AxisDriverNode(ClosingNode):
                 f'{", ".join(LIVE_PARAMETERS)}); restart the driver to change it')
         return SetParametersResult(successful=True)
 
+    def _check_fault(self, params: List[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == FAULT_PARAMETER:
+                try:
+                    self.backend.check_fault(*split_fault(p.value))
+                except AxisError as err:
+                    return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
+
+    def _inject_fault(self, params: List[Parameter]) -> None:
+        for p in params:
+            if p.name == FAULT_PARAMETER:
+                self.backend.inject_fault(*split_fault(p.value))
+                self.get_logger().warning(f'injected into the simulated device: {p.value!r}')
+
     def _on_config(self, shared: SharedConfig, config: DriverConfig) -> None:
         backend = self.backend
         backend.watchdog_timeout_s = config.watchdog_timeout_s
@@ -321,8 +345,12 @@ class AxisDriverNode(ClosingNode):
 
 
 def main(args=None) -> int:
-    """Run the driver until SIGINT/SIGTERM."""
-    return spin_node(AxisDriverNode, args)
+    """Run the driver until SIGINT/SIGTERM (exit code 1 when the backend cannot start)."""
+    try:
+        return spin_node(AxisDriverNode, args)
+    except BackendError as err:
+        print(f'{DRIVER_NODE}: the backend did not start: {err}', file=sys.stderr)
+        return 1
 
 
 if __name__ == '__main__':

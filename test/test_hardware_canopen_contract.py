@@ -1,0 +1,20 @@
+"""The backend contract suite against the CANopen backend with the simulated CiA 402 drive."""
+
+from backend_contract import BackendContract, contract_configs
+from canopen_helpers import canopen_flat
+from friction_drive_axis.hardware.cia402.backend import CanopenBackend
+
+
+class TestCanopenBackendContract(BackendContract):
+    """Lockstep CANopen backend; the simulated drive answers in-process on the virtual bus."""
+
+    def make_backend(self, **driver_overrides):
+        flat = canopen_flat()
+        flat.update(driver_overrides)
+        return CanopenBackend(*contract_configs(**flat))
+
+    def make_silent_backend(self):
+        """The drive goes silent at NMT start: no SDO answer, no TPDO."""
+        backend = CanopenBackend(*contract_configs(**canopen_flat(sdo_timeout_s=0.05)))
+        backend.drive.mute_at_start = True
+        return backend
