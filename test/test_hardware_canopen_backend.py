@@ -63,8 +63,8 @@ def test_registry_builds_the_canopen_backend_and_the_shipped_file_loads():
 
 @pytest.mark.parametrize('target, encoder', [('manufacturer', '16nm'), ('manufacturer', '1nm'),
                                              ('torque', '16nm')])
-def test_closed_loop_over_canopen_equals_simulate_and_the_sim_backend_bit_for_bit(target,
-                                                                                   encoder):
+def test_closed_loop_over_canopen_equals_simulate_and_the_sim_backend_bit_for_bit(
+        target, encoder):
     """The lockstep order of core.simulation.closed_loop, with each backend as the plant."""
     config = axis_config(target, **{'shared.encoder.preset': encoder})
     plan = make_plan([25e-9, 25e-9, -50e-9], dwell_s=0.08, start_s=0.02)

@@ -14,7 +14,7 @@ class TestCanopenBackendContract(BackendContract):
         return CanopenBackend(*contract_configs(**flat))
 
     def make_silent_backend(self):
-        """The drive goes silent at NMT start: no SDO answer, no TPDO."""
+        """Return a backend whose drive goes silent at NMT start: no SDO answer, no TPDO."""
         backend = CanopenBackend(*contract_configs(**canopen_flat(sdo_timeout_s=0.05)))
         backend.drive.mute_at_start = True
         return backend

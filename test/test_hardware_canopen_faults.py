@@ -23,7 +23,7 @@ def _backend(**values) -> CanopenBackend:
 
 @pytest.fixture
 def running():
-    """An enabled backend that has applied a force (20 ms heartbeat, 0.3 s consumer timeout)."""
+    """Yield an enabled backend that has applied a force (20 ms heartbeat, 0.3 s timeout)."""
     b = _backend(heartbeat_ms=20, heartbeat_timeout_s=0.3)
     b.open()
     b.enable()
