@@ -4,7 +4,8 @@ The one small interface every axis backend implements.
 Template methods (python-can's ``BusABC.recv`` -> ``_recv_internal`` pattern): the public
 methods check state, clamp, run the watchdog and count; subclasses implement only
 ``_open``, ``_close``, ``_read``, ``_write_command`` and ``_stop_output``, and, where the device
-has its own power state (a CiA 402 drive), the hooks ``_enable`` and ``_disable``. The driver
+has its own power state (a CiA 402 drive), the hooks ``_enable``, ``_disable`` and
+``_reset_fault``. The driver
 node talks to this interface only, so a backend is a drop-in. A backend with a simulated device
 offers that device's faults (:meth:`AxisBackend.fault_menu`, :mod:`.fault_injection`).
 
@@ -140,6 +141,8 @@ class AxisBackend(ABC):
         """Clear a latched fault; the axis stays disabled until :meth:`enable`."""
         self.fault = None
         self._enabled = False
+        if self._is_open:
+            self._reset_fault()
 
     # -- the tick ------------------------------------------------------------------------------
     def read(self) -> Feedback:
@@ -273,6 +276,9 @@ class AxisBackend(ABC):
 
     def _disable(self) -> None:
         """Take the device out of applying commands (called open or closed; never raises)."""
+
+    def _reset_fault(self) -> None:
+        """Clear the device's own fault (open; never raises: trips again if it persists)."""
 
     def _diagnostics(self) -> Dict[str, str]:
         """Backend-specific key/values (CAN counters, ...)."""

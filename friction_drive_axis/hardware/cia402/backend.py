@@ -10,6 +10,7 @@ lifecycle driver will use is in brackets):
 ``enable()``           [activate] enable operation 0x000F (from fault: reset edge 0x0080, then
                        0x0006, 0x0007, 0x000F), confirmed by the statusword
 ``disable()``          [deactivate] disable operation 0x0007 (switched on: no torque)
+``reset_fault()``      fault reset edge 0x0080, then 0x0006, 0x0007: switched on again
 ``trip()``, estop,     the drive's quick stop 0x0002 at once (0x605A decides how it stops),
 watchdog, travel       and in every RPDO until enabled again
 ``close()``            [cleanup] 0x0007, NMT pre-operational, disconnect
@@ -174,6 +175,17 @@ class CanopenBackend(AxisBackend):
                 self.link.walk(State.SWITCHED_ON, CW_ENABLE_OPERATION)
             except BackendError as err:
                 self.trip(f'disable: {err}')
+
+    def _reset_fault(self) -> None:
+        """Fault reset (transition 15) and back to switched on, as after open."""
+        previous, self._cw = self._cw, CW_DISABLE_OPERATION
+        try:
+            sw = self.link.walk(State.SWITCHED_ON, previous)
+        except BackendError as err:
+            self.trip(f'fault reset: {err}')
+            return
+        if self._sample is not None:
+            self._sample = (self._sample[0], sw, self._sample[2])
 
     def _stop_output(self) -> None:
         """Zero the torque now: quick stop on a fault, disable operation otherwise (SDO)."""
