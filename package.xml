@@ -5,7 +5,8 @@
   <version>0.1.0</version>
   <description>
     Drive, control, test and record one ultra-precision friction-drive positioning axis:
-    simulated and CAN backends, PID + IMC control, step sequencing and MCAP recording.
+    simulated, CAN and CANopen (CiA 402) backends, PID + IMC control, step sequencing and MCAP
+    recording.
   </description>
   <maintainer email="friction-drive-axis@example.com">friction_drive_axis maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -23,6 +24,10 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-cantools-pip</exec_depend>
+  <!-- the canopen library (backend: canopen), pinned as canopen==2.4.1 in requirements.txt.
+       Debian/Ubuntu package it as python3-canopen; that this rosdep key resolves was not
+       checked here (no rosdep on this machine): if it does not, pip install canopen==2.4.1 -->
+  <exec_depend>python3-canopen</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -84,6 +84,30 @@ def test_lost_sync_answers_time_out_then_trip_and_the_loop_resumes(running):
     assert applied == 0.0 and fb.tick == running.drive.plant.tick
 
 
+def test_realtime_trips_when_the_answers_stop_for_stale_periods():
+    shared = SharedConfig(clock_mode='realtime', rate_hz=1000.0)
+    b = CanopenBackend(shared, canopen_driver(stale_periods=3))
+    with b:
+        b.enable()
+        b.read()
+        b.inject_fault('lost_sync', '1000000')
+        deadline = time.monotonic() + 5.0
+        while b.fault is None and time.monotonic() < deadline:
+            b.write_command(1.0, 0.0)
+            time.sleep(0.002)
+            try:
+                b.read()
+            except BackendTimeoutError:
+                pass
+        assert b.fault == 'drive not answering SYNC'
+        assert b.counters['canopen_stale_reads'] >= 1
+        _assert_output_zero_realtime(b)
+
+
+def _assert_output_zero_realtime(b: CanopenBackend) -> None:
+    assert not b.enabled and b.write_command(1.0, 0.0) == 0.0
+
+
 def test_heartbeat_loss_trips(running):
     running.inject_fault('heartbeat_loss')
     deadline = time.monotonic() + 5.0

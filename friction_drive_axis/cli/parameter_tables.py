@@ -10,6 +10,7 @@ from typing import List, Optional
 
 from friction_drive_axis.cli.common import closed_pipe_is_quiet
 from friction_drive_axis.core.config.can import CanConfig
+from friction_drive_axis.core.config.canopen import CanopenConfig
 from friction_drive_axis.core.config.controller import ControllerConfig
 from friction_drive_axis.core.config.design import DesignConfig
 from friction_drive_axis.core.config.driver import DriverConfig
@@ -21,8 +22,9 @@ from friction_drive_axis.core.config.shared import SharedConfig
 SECTIONS = (
     ('Shared (`/**`: every node declares them; fixed at start-up)', SharedConfig, ()),
     ('Driver (`/**/axis_driver`; live: watchdog_timeout_s, force_limit_n, '
-     'diagnostics_period_s)', DriverConfig, ('can.',)),
+     'diagnostics_period_s, sim.fault)', DriverConfig, ('can.', 'canopen.')),
     ('CAN backend (`can.*` of the driver; read-only)', CanConfig, ()),
+    ('CANopen backend (`canopen.*` of the driver; read-only)', CanopenConfig, ()),
     ('Controller (`/**/axis_controller`; all live, applied at the next sample)',
      ControllerConfig, ()),
     ('Step sequencer (`/**/step_sequencer`; live, applied from the next job)',
@@ -41,7 +43,8 @@ def render() -> str:
              'every name. In a parameters file nested keys are written as YAML mappings '
              '(`imc:` / `cutoff_hz:`), on the command line with dots (`imc.cutoff_hz`).', '']
     for title, cls, skip in SECTIONS:
-        table = markdown_table(cls, skip, 'can.' if cls is CanConfig else '')
+        prefix = {CanConfig: 'can.', CanopenConfig: 'canopen.'}.get(cls, '')
+        table = markdown_table(cls, skip, prefix)
         parts += [f'## {title}', '', table, '']
     return '\n'.join(parts)
 

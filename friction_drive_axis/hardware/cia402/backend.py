@@ -114,6 +114,8 @@ class CanopenBackend(AxisBackend):
                 eds, cfg.node_id, FrictionDrivePlant(driver.plant, shared),
                 fine_unit_a=cfg.target_unit_a, channel=cfg.channel, interface=cfg.interface)
         self._counts_m = shared.encoder.effective[1]
+        self._stale_s = cfg.stale_periods * shared.dt_s
+        self._last_fresh_s = time.monotonic()
         self._tick = 0                      # SYNCs sent (realtime periodic: TPDOs received)
         self._pending = 0                   # SYNCs not yet answered
         self._syncs_sent = 0                # what the simulated drive must have taken
@@ -144,7 +146,7 @@ class CanopenBackend(AxisBackend):
         self._answers_base = link.answers
         self._tpdos_base = self.drive.tpdos_sent if self.drive is not None else 0
         self._seen_operational = False
-        self._last_check_s = time.monotonic()
+        self._last_check_s = self._last_fresh_s = time.monotonic()
         try:
             link.configure(self.shared.dt_s, self.lockstep)
             link.walk(State.SWITCHED_ON, 0)
@@ -235,7 +237,9 @@ class CanopenBackend(AxisBackend):
 
     def _sample_by_sdo(self) -> Sample:
         counts = self.link.read(0x6064)
-        return counts, self.link.read(0x6041), 0
+        sample = counts, self.link.read(0x6041), 0
+        self._last_fresh_s = time.monotonic()
+        return sample
 
     def _decode(self, data: bytes) -> Sample:
         values = dict(zip(self.link.tx_indices, self.link.tx_struct.unpack(data)))
@@ -269,6 +273,13 @@ class CanopenBackend(AxisBackend):
             or d.tpdos_sent - self._tpdos_base > self.link.answers - self._answers_base)
 
     def _take_latest(self) -> None:
+        """
+        Realtime: take every TPDO queued, keep the latest; stale after ``stale_periods``.
+
+        Staleness is wall time since the last answer (a burst of catch-up cycles sends SYNCs
+        faster than any drive answers them); a simulated drive that has not yet taken the
+        SYNCs sent is late, not silent (at most ``open_timeout_s`` more).
+        """
         fresh = False
         while True:
             try:
@@ -279,13 +290,22 @@ class CanopenBackend(AxisBackend):
             fresh = True
             if not self._driver_sync:
                 self._tick += 1
+        now = time.monotonic()
         if fresh:
             self._pending = self._timeouts = 0
-        elif self._pending > self.config.stale_periods:
-            self._stale(f'{self._pending} SYNCs without a TPDO', trip=True)
+            self._last_fresh_s = now
+            return
+        self.counters['canopen_stale_reads'] += 1
+        age = now - self._last_fresh_s
+        if age <= self._stale_s or (self._driver_sync and not self._pending):
+            return
+        if age <= self._stale_s + self.config.open_timeout_s and self._drive_late():
+            self.counters['canopen_drive_late'] += 1
+            return
+        self._stale(f'no TPDO for {age * 1e3:.1f} ms', trip=True)
 
     def _stale(self, why: str, trip: bool = False) -> None:
-        """Count a read without its answer; trip after ``stale_periods`` (or if ``trip``)."""
+        """Count a read without its answer; trip after ``stale_periods`` reads (or if ``trip``)."""
         self.counters['canopen_feedback_timeouts'] += 1
         self._timeouts += 1
         if (trip or self._timeouts >= self.config.stale_periods) and self.fault is None:
