@@ -134,12 +134,11 @@ class CanopenBackend(AxisBackend):
     def _open(self) -> None:
         link = self.link
         link.connect()
-        if self.drive is not None:
-            try:
-                self.drive.start()
-            except (can.CanError, OSError, ValueError) as err:
-                link.disconnect()
-                raise BackendError(f'cannot start the simulated CiA 402 drive: {err}') from err
+        try:
+            self._start_drive()
+        except BackendError:
+            link.disconnect()
+            raise
         self._sample = None
         self._pending = self._timeouts = 0
         self._syncs_sent = self.drive.syncs_done if self.drive is not None else 0
@@ -155,6 +154,15 @@ class CanopenBackend(AxisBackend):
         except (BackendError, ConfigurationError):
             self._close()
             raise
+
+    def _start_drive(self) -> None:
+        """Boot the simulated drive, if there is one (its errors become BackendError)."""
+        drive = self.drive
+        try:
+            if drive is not None:
+                drive.start()
+        except (can.CanError, OSError, ValueError) as err:
+            raise BackendError(f'cannot start the simulated CiA 402 drive: {err}') from err
 
     def _close(self) -> None:
         self.link.disconnect()
