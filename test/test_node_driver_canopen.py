@@ -81,6 +81,7 @@ class Rig:
                                  'driver.canopen.heartbeat_timeout_s': 0.5,
                                  'driver.canopen.state_timeout_s': 0.2})
         params = nh.write_config(config, graph.work_dir / 'canopen_faults.yaml')
+        self.period_ns = config.shared.period_ns
         self.graph = graph
         self.client = graph.client()
         self.diagnostics = nh.Diagnostics(self.client)
@@ -101,8 +102,14 @@ class Rig:
         assert self.client.spin_until(lambda: len(self.states) > start + 200, 30.0), self.log()
         assert any(e != 0.0 for e in self.efforts(start)), 'no force applied while enabled'
 
-    def efforts(self, start: int):
-        return [cdr.decode_first(data, 2)[1] for _, data in self.states.raw[start:]]
+    def efforts(self, start: int, from_ns: int = 0):
+        """Return the effort of the states received from index ``start``, stamped >= from_ns."""
+        out = []
+        for _, data in self.states.raw[start:]:
+            stamp_ns, effort = cdr.decode_first(data, 2)
+            if stamp_ns >= from_ns:
+                out.append(effort)
+        return out
 
     def inject(self, fault: str) -> None:
         result = self.client.set_parameters(DRIVER, {'sim.fault': fault})[0]
@@ -117,9 +124,13 @@ class Rig:
         assert status['_message'].startswith('fault latched: ' + prefix)
         assert self.client.spin_until(lambda: self.enabled[-1] is False, 5.0), self.log()
         self.inject('')   # heal the simulated drive; the axis fault stays latched
+        # the states of ticks after the one the fault was reported at (stamps: k T)
+        from_ns = int(status['ticks']) * self.period_ns
         start = len(self.states)
-        assert self.client.spin_until(lambda: len(self.states) > start + 50, 20.0), self.log()
-        assert all(e == 0.0 for e in self.efforts(start)), f'output not zero after {fault}'
+        assert self.client.spin_until(lambda: len(self.efforts(start, from_ns)) > 50, 20.0), \
+            self.log()
+        assert all(e == 0.0 for e in self.efforts(start, from_ns)), \
+            f'output not zero after {fault}'
         return status
 
     def recover(self) -> None:

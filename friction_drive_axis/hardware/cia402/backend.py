@@ -238,6 +238,7 @@ class CanopenBackend(AxisBackend):
         else:
             self._take_latest()
         counts, sw, _ = self._sample
+        self._check_emcy()   # one that came before this TPDO names the fault first
         self._check_statusword(sw)
         on = state_of(sw) is State.OPERATION_ENABLED
         applied = self.dac.force_n(self._code) if on else 0.0
@@ -321,8 +322,9 @@ class CanopenBackend(AxisBackend):
         raise BackendTimeoutError(f'CANopen feedback stale: {why}')
 
     # -- asynchronous news: EMCY, heartbeat, statusword ----------------------------------------
-    def _check_async(self) -> None:
-        link, cfg = self.link, self.config
+    def _check_emcy(self) -> None:
+        """Trip on every EMCY received (frames arrive in order: before the TPDO after it)."""
+        link = self.link
         while link.emcy:
             entry = link.emcy.popleft()
             if entry.code & 0xFF00:     # 0x00xx: error reset / no error
@@ -330,6 +332,10 @@ class CanopenBackend(AxisBackend):
                 self.last_emcy = str(entry)
                 self.counters['canopen_emcy'] += 1
                 self.trip(f'drive EMCY 0x{entry.code:04X} ({entry.get_desc() or "?"})')
+
+    def _check_async(self) -> None:
+        link, cfg = self.link, self.config
+        self._check_emcy()
         now = time.monotonic()
         if now - self._last_check_s > 0.5 * cfg.heartbeat_timeout_s:
             self._resumed_s = now   # this thread was stalled: the heartbeat gets its time again

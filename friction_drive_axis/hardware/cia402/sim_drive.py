@@ -89,6 +89,7 @@ class SimulatedDrive402:
         self._code = 0              # plant DAC code applied over the last period
         self._silent = 0
         self._muted = False
+        self._heartbeat_stopped = False
         #: fault injection: go silent (no SDO answers, no TPDOs) on NMT start
         self.mute_at_start = False
         self._aborts: Dict[Tuple[int, int], int] = {}
@@ -180,6 +181,7 @@ class SimulatedDrive402:
     def stop_heartbeat(self) -> None:
         """Stop the heartbeat producer (a drive whose CAN stack hangs)."""
         self.node.nmt.stop_heartbeat()
+        self._heartbeat_stopped = True
         self.counters['heartbeat_stopped'] += 1
 
     def abort_sdo_write(self, index: int, subindex: int, code: int = ABORT_NOT_MAPPABLE) -> None:
@@ -197,8 +199,9 @@ class SimulatedDrive402:
         self.mute_at_start = False
         self._aborts.clear()
         self._refuse(False)
-        if self.network is not None and self.node.nmt._send_task is None:
+        if self.network is not None and self._heartbeat_stopped:
             self.node.nmt.start_heartbeat(self.node.sdo[0x1017].raw)
+        self._heartbeat_stopped = False
 
     # -- SDO server hooks ----------------------------------------------------------------------
     def _on_sdo_request(self, can_id: int, data: bytearray, timestamp: float) -> None:
