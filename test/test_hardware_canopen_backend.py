@@ -15,6 +15,7 @@ from friction_drive_axis.core.simulation.closed_loop import simulate
 from friction_drive_axis.core.steps.plans import make_plan
 from friction_drive_axis.errors import BackendError, ConfigurationError
 from friction_drive_axis.hardware.cia402 import pdo_layout
+from friction_drive_axis.hardware.cia402.drive_link import interpolation_period
 from friction_drive_axis.hardware.cia402.backend import CanopenBackend, SHIPPED_EDS
 from friction_drive_axis.hardware.cia402.sim_drive import SimulatedDrive402
 from friction_drive_axis.hardware.registry import make_backend
@@ -224,3 +225,29 @@ def test_realtime_takes_the_latest_answer_and_sends_one_sync_per_cycle():
             time.sleep(0.01)
         assert backend.drive.counters['syncs'] == 50
         assert backend.drive._stored(0x1006) == 1000     # SYNC supervision: the period [us]
+
+
+def test_realtime_with_a_periodic_sync_counts_the_answers():
+    shared = SharedConfig(clock_mode='realtime', rate_hz=500.0)
+    with CanopenBackend(shared, canopen_driver(sync_source='periodic')) as backend:
+        backend.enable()
+        backend.read()
+        deadline = time.monotonic() + 5.0
+        ticks = []
+        while time.monotonic() < deadline and (not ticks or ticks[-1] < 20):
+            backend.write_command(0.5, 0.0)     # RPDO only: the SYNC comes on its own
+            time.sleep(0.004)
+            ticks.append(backend.read().tick)
+        assert ticks == sorted(ticks) and ticks[-1] >= 20
+        assert backend.drive.counters['syncs'] >= 20 and backend.fault is None
+
+
+def test_the_interpolation_period_0x60c2():
+    assert interpolation_period(1e-3) == (1, -3)
+    assert interpolation_period(5e-4) == (5, -4)
+    assert interpolation_period(1e-4) == (1, -4)
+    assert interpolation_period(2.5e-4) == (25, -5)
+    with pytest.raises(ConfigurationError, match='0x60C2'):
+        interpolation_period(1.0 / 3000.0)
+    with pytest.raises(ConfigurationError, match='0x60C2'):
+        CanopenBackend(SharedConfig(rate_hz=3000.0), canopen_driver())

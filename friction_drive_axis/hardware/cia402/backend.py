@@ -48,7 +48,8 @@ from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
 from friction_drive_axis.hardware.backend import AxisBackend
 from friction_drive_axis.hardware.can.layout import frame_bits_worst_case
-from friction_drive_axis.hardware.cia402.drive_link import DriveLink, NMT_OPERATIONAL
+from friction_drive_axis.hardware.cia402.drive_link import (DriveLink, interpolation_period,
+                                                            NMT_OPERATIONAL)
 from friction_drive_axis.hardware.cia402.scaling import (force_resolution, per_mille_force_n,
                                                          TargetScaling)
 from friction_drive_axis.hardware.cia402.sim_drive import SimulatedDrive402
@@ -71,7 +72,8 @@ class CanopenBackend(AxisBackend):
     :param shared: servo rate, clock mode, DAC model (must equal the drive's step), encoder.
     :param driver: force limit, watchdog, ``canopen.*`` and (simulated drive) ``plant.*``.
     :raises ConfigurationError: a drive step that differs from the DAC model, a simulated drive
-        on a bus other than ``virtual``, or a cycle the bus cannot carry.
+        on a bus other than ``virtual``, a cycle the bus cannot carry, or a period 0x60C2
+        cannot state.
     """
 
     name = 'canopen'
@@ -94,6 +96,7 @@ class CanopenBackend(AxisBackend):
                                            driver.plant.contact_stiffness_n_per_m)
         (_LOG.warning if self.resolution.coarse else _LOG.info)(
             'canopen backend: %s', self.resolution.statement)
+        interpolation_period(shared.dt_s)   # 0x60C2 must be able to state the period
         self.lockstep = shared.clock_mode == 'lockstep'
         self._driver_sync = cfg.sync_source == 'driver'
         eds = cfg.eds_file or str(config_path(SHIPPED_EDS))
