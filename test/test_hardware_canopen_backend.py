@@ -15,8 +15,8 @@ from friction_drive_axis.core.simulation.closed_loop import simulate
 from friction_drive_axis.core.steps.plans import make_plan
 from friction_drive_axis.errors import BackendError, ConfigurationError
 from friction_drive_axis.hardware.cia402 import pdo_layout
-from friction_drive_axis.hardware.cia402.drive_link import interpolation_period
 from friction_drive_axis.hardware.cia402.backend import CanopenBackend, SHIPPED_EDS
+from friction_drive_axis.hardware.cia402.drive_link import interpolation_period
 from friction_drive_axis.hardware.cia402.sim_drive import SimulatedDrive402
 from friction_drive_axis.hardware.registry import make_backend
 from friction_drive_axis.hardware.sim_backend import SimBackend
