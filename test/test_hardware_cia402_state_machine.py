@@ -1,8 +1,8 @@
 """The CiA 402 power state machine on literal controlword / statusword values (both sides)."""
 
 from friction_drive_axis.hardware.cia402 import state_machine as sm
-from friction_drive_axis.hardware.cia402.state_machine import (
-    DeviceStateMachine, next_controlword, State, state_of)
+from friction_drive_axis.hardware.cia402.state_machine import (DeviceStateMachine,
+                                                               next_controlword, State, state_of)
 import pytest
 
 

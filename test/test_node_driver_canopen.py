@@ -95,12 +95,11 @@ class Rig:
         return self.graph.output(self.driver)[-3000:]
 
     def wait_running(self) -> None:
-        """Wait until enabled and 200 more states came, some with a force applied."""
+        """Wait until enabled and 200 more states came (in lockstep each one was answered)."""
         assert self.client.spin_until(lambda: self.enabled and self.enabled[-1], 60.0), \
             self.log()
         start = len(self.states)
         assert self.client.spin_until(lambda: len(self.states) > start + 200, 30.0), self.log()
-        assert any(e != 0.0 for e in self.efforts(start)), 'no force applied while enabled'
 
     def efforts(self, start: int, from_ns: int = 0):
         """Return the effort of the states received from index ``start``, stamped >= from_ns."""

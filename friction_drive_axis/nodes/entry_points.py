@@ -3,25 +3,23 @@ The nodes' console-script entry points: quiet on Ctrl-C from their first line.
 
 A node module imports rclpy, numpy and scipy before its ``main`` can install a signal handler
 (seconds on a loaded machine); a Ctrl-C in that time would print a KeyboardInterrupt traceback
-from every node. These functions install a handler first, then import the node: SIGINT or
-SIGTERM during start-up ends the process quietly with exit code 0, as it would once running.
+from every node, or break an extension's initialisation half-way. These functions install a
+handler that only records the stop (:mod:`.stop_flag`), then import the node: a stop during
+start-up ends the process quietly with exit code 0 as soon as the imports are done, as it would
+once running.
 """
 
 import importlib
 import signal
-from typing import NoReturn
 
-
-def _quiet_exit(signum: int, frame: object) -> NoReturn:
-    """End the process quietly (SystemExit prints nothing)."""
-    raise SystemExit(0)
+from friction_drive_axis.nodes import stop_flag
 
 
 def _run(module: str) -> int:
-    # until the node's main installs its own handlers (after rclpy.init), a stop is quiet
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _quiet_exit)
-    return importlib.import_module(module).main()
+        signal.signal(sig, stop_flag.request)
+    main = importlib.import_module(module).main
+    return 0 if stop_flag.STOP else main()
 
 
 def driver() -> int:

@@ -13,6 +13,7 @@ node.
 import signal
 from typing import Callable, Optional
 
+from friction_drive_axis.nodes import stop_flag
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -41,19 +42,18 @@ def spin_executor(executor, slice_s: float = SLICE_S) -> None:
     that :func:`request_stop` completes), so no Python loop runs per callback; the slice only
     bounds how long a stop request can go unnoticed.
     """
-    while rclpy.ok() and not _STOP:
+    while rclpy.ok() and not stop_flag.STOP:
         # a fresh future per slice: done-callbacks never pile up on one future
         _CURRENT[0] = Future()
         executor.spin_until_future_complete(_CURRENT[0], timeout_sec=slice_s)
 
 
-_STOP: list = []
 _CURRENT = [Future()]
 
 
 def request_stop(*_args) -> None:
     """Make :func:`spin_executor` return (a signal handler: ``(signum, frame)`` ignored)."""
-    _STOP.append(True)
+    stop_flag.request()
     if not _CURRENT[0].done():
         _CURRENT[0].set_result(True)
 
@@ -104,6 +104,9 @@ def spin_node(factory: Callable[[], Node], args: Optional[list] = None) -> int:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
+        if stop_flag.STOP:  # asked to stop during start-up
+            rclpy.try_shutdown()
+            return 0
         run_node(factory, spin_events)
     finally:
         for sig, handler in previous.items():

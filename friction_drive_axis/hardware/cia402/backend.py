@@ -53,8 +53,9 @@ from friction_drive_axis.hardware.cia402.drive_link import (DriveLink, interpola
 from friction_drive_axis.hardware.cia402.scaling import (force_resolution, per_mille_force_n,
                                                          TargetScaling)
 from friction_drive_axis.hardware.cia402.sim_drive import SimulatedDrive402
-from friction_drive_axis.hardware.cia402.state_machine import (
-    CW_DISABLE_OPERATION, CW_ENABLE_OPERATION, CW_QUICK_STOP, FAULT_STATES, State, state_of)
+from friction_drive_axis.hardware.cia402.state_machine import (CW_DISABLE_OPERATION,
+                                                               CW_ENABLE_OPERATION, CW_QUICK_STOP,
+                                                               FAULT_STATES, State, state_of)
 from friction_drive_axis.hardware.fault_injection import FaultMenu
 from friction_drive_axis.share import config_path
 

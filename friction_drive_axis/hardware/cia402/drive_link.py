@@ -33,8 +33,8 @@ from friction_drive_axis.core.config.canopen import CanopenConfig
 from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
 from friction_drive_axis.hardware.cia402 import pdo_layout
 from friction_drive_axis.hardware.cia402.scaling import TargetScaling
-from friction_drive_axis.hardware.cia402.state_machine import (
-    MODE_CST, next_controlword, State, state_of, SUPPORTED_MODE_CST)
+from friction_drive_axis.hardware.cia402.state_machine import (MODE_CST, next_controlword, State,
+                                                               state_of, SUPPORTED_MODE_CST)
 
 #: NMT state the heartbeat reports in operational
 NMT_OPERATIONAL = 5

@@ -33,8 +33,7 @@ from canopen.sdo import SdoAbortedError
 
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.hardware.cia402 import pdo_layout
-from friction_drive_axis.hardware.cia402.state_machine import (
-    DeviceStateMachine, MODE_CST, State)
+from friction_drive_axis.hardware.cia402.state_machine import DeviceStateMachine, MODE_CST, State
 from friction_drive_axis.hardware.fault_injection import (FaultMenu, InjectableFault, integer,
                                                           no_value)
 

@@ -40,7 +40,7 @@ from friction_drive_axis.core.steps.report import format_step_reply, step_event_
 from friction_drive_axis.errors import AxisError, CommandRejectedError
 from friction_drive_axis.interface import (CONTROLLER_NODE, DIAGNOSTICS, ENABLED, JOINT_STATES,
                                            PARAMETER_EVENTS, SEQUENCER_NODE, SETPOINT, STEP_EVENTS)
-from friction_drive_axis.nodes import messages
+from friction_drive_axis.nodes import messages, stop_flag
 from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DEEP_READER_QOS, DIAGNOSTICS_QOS, ENABLED_QOS,
                                            SETPOINT_QOS, STEP_EVENTS_QOS)
@@ -363,7 +363,10 @@ def _spin(node: StepSequencerNode, failed: List[bool]) -> None:
 
 def main(args=None) -> int:
     """Run the sequencer until SIGINT/SIGTERM; 1 when a callback failed."""
-    rclpy.init(args=args)
+    rclpy.init(args=args)  # rclpy's signal handlers from here on
+    if stop_flag.STOP:  # asked to stop during start-up
+        rclpy.try_shutdown()
+        return 0
     failed: List[bool] = []
     run_node(StepSequencerNode, lambda node: _spin(node, failed))
     return 1 if failed else 0
