@@ -100,6 +100,11 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     # seen from here (adds the test's own lag): enabled: false arrived, and from then on
     # every state carries zero force
     assert disabled_seen - killed_at <= WATCHDOG_S + STALL_S + END_TO_END_SLACK_S
+    # a loaded test process receives the 2 kHz states late: wait for the zeroed ones (and some
+    # after them) instead of judging a backlog that still ends before the trip
+    zeroed = states.find('effort', lambda f: f == 0.0, n_kill)
+    assert client.spin_until(lambda: zeroed() is not None and len(states) > zeroed() + 200,
+                             END_TO_END_SLACK_S), 'the output never went to zero'
     stamps, effort = states.column('effort', n_kill)
     nonzero = np.nonzero(effort != 0.0)[0]
     first_zero = nonzero[-1] + 1 if len(nonzero) else 0
