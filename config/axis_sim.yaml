@@ -88,11 +88,18 @@
     settle_timeout_s: 2.0
     metrics:
       baseline_s: 0.02
+      before_window_s: 0.2      # the first step's move is measured from this window's mean
       transient_smoothing_s: 0.005
-      settle_window_m: 0.0      # 0: 3 sigma of the encoder noise
-      settle_dwell_s: 0.01
+      settle_window_m: 0.0      # band floor; 0: 3 sigma_enc / sqrt(samples averaged)
+      true_settle_window_m: 2.0e-9
+      in_position_window_m: 0.0 # 0: the band's noise floor (2.4 nm with the 16 nm encoder)
+      in_position_dwell_s: 0.05 # 10 ms: PID + IMC's overshoot swing passes for in position
       steady_state_fraction: 0.2
-      resolved_sigma: 3.0
+      significance_alpha: 0.01  # one-sided Welch test of the move on batch means
+      significance_batches: 5
+      significance_batch_min_s: 0.03
+      accuracy_fraction: 0.1
+      accuracy_standard_errors: 3.0
 
 /**/mcap_recorder:
   ros__parameters:

@@ -9,6 +9,13 @@ so a namespace (``/axis`` by default) puts several axes side by side.
 A leaf of the package: it imports nothing from it, and every layer may import it.
 """
 
+# -- node names ----------------------------------------------------------------------------------
+DRIVER_NODE = 'axis_driver'
+CONTROLLER_NODE = 'axis_controller'
+SEQUENCER_NODE = 'step_sequencer'
+RECORDER_NODE = 'mcap_recorder'
+DEFAULT_NAMESPACE = '/axis'
+
 # -- topics ---------------------------------------------------------------------------------------
 #: sensor_msgs/JointState from the driver, one per servo tick: position = encoder [m],
 #: velocity = encoder backward difference [m/s], effort = force applied over the last period [N]
@@ -17,7 +24,9 @@ JOINT_STATES = 'joint_states'
 #: effort = force command at the carriage [N]; header.stamp = stamp of the sample it answers
 JOINT_COMMAND = 'joint_command'
 #: sensor_msgs/JointState from the sequencer: position = target [m]; header.stamp = the time the
-#: target takes effect (reliable, keep-all, transient-local; published ahead of that time)
+#: target takes effect (reliable, keep-all, transient-local; published ahead of that time);
+#: a profiled move (``~/move_to`` far away) also has velocity[0] = its velocity limit [m/s] and
+#: effort[0] = its acceleration limit [m/s^2] (JointState has no acceleration field)
 SETPOINT = 'setpoint'
 #: sensor_msgs/JointState from the controller, one per sample, used as a stamped self-describing
 #: record: header.stamp = the joint_states sample's stamp, name = CONTROLLER_STATE_FIELDS,
@@ -35,6 +44,16 @@ CLOCK = '/clock'
 #: analysis measures each plan with the parameters in effect at its start)
 PARAMETER_EVENTS = '/parameter_events'
 
+#: sensor_msgs/JointState from a *simulated* driver backend (``sim``, or ``can`` with the simulated
+#: I/O module), one per tick while the driver's ``publish_true_state`` is on: the carriage's true
+#: state, what the encoder reads before noise and quantisation. position = true position [m], in
+#: the joint_states frame (the ~/set_zero offset applied); velocity = true velocity [m/s]; effort
+#: = pre-rolling friction force [N]; header.stamp = the stamp of the joint_states sample of the
+#: same tick. A private topic of the driver node: ``<namespace>/axis_driver/sim/true_state``.
+SIM_TRUE_STATE = '~/sim/true_state'
+#: :data:`SIM_TRUE_STATE` relative to the axis namespace (as the recorder and a bag name it)
+SIM_TRUE_STATE_IN_NAMESPACE = DRIVER_NODE + SIM_TRUE_STATE[1:]
+
 TOPIC_TYPES = {
     JOINT_STATES: 'sensor_msgs/msg/JointState',
     JOINT_COMMAND: 'sensor_msgs/msg/JointState',
@@ -45,11 +64,13 @@ TOPIC_TYPES = {
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     CLOCK: 'rosgraph_msgs/msg/Clock',
     PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
+    SIM_TRUE_STATE_IN_NAMESPACE: 'sensor_msgs/msg/JointState',
 }
 
-#: what the recorder records by default (relative names resolve in its namespace)
+#: what the recorder records by default (relative names resolve in its namespace; a topic
+#: without publisher, e.g. the true state of a real axis, is simply not recorded)
 RECORDED_TOPICS = (JOINT_STATES, JOINT_COMMAND, SETPOINT, CONTROLLER_STATE, ENABLED, STEP_EVENTS,
-                   DIAGNOSTICS, CLOCK, PARAMETER_EVENTS)
+                   DIAGNOSTICS, CLOCK, PARAMETER_EVENTS, SIM_TRUE_STATE_IN_NAMESPACE)
 
 # -- controller_state layout ----------------------------------------------------------------------
 #: names of the controller_state values, in order (SI units, the names carry them): the layout of
@@ -63,14 +84,8 @@ CONTROLLER_STATE_FIELDS = ('target_m', 'reference_m', 'position_m', 'error_m', '
 #: key/value pairs of the single DiagnosticStatus of a step event (values are strings; floats
 #: are written with repr() so they parse back exactly). Metric keys follow StepMetrics' fields.
 STEP_EVENT_KEYS = ('step_id', 'plan_id', 'size_m', 'direction', 'target_m', 'command_stamp_ns',
-                   'settle_stamp_ns', 'controller')
+                   'in_position_stamp_ns', 'controller')
 
-# -- node names ----------------------------------------------------------------------------------
-DRIVER_NODE = 'axis_driver'
-CONTROLLER_NODE = 'axis_controller'
-SEQUENCER_NODE = 'step_sequencer'
-RECORDER_NODE = 'mcap_recorder'
-DEFAULT_NAMESPACE = '/axis'
 
 # -- step_events: the window and what arrived (added by the step sequencer) ----------------------
 #: further key/values of a step event: kind ('run' | 'step' | 'move'), the end of the metric

@@ -5,8 +5,9 @@ The same topics, types, stamps and layouts the nodes publish (``friction_drive_a
 ``joint_states`` and ``joint_command`` per tick, ``controller_state`` with the simulated internal
 signals (P, I, D and feed-forward terms are not kept by the simulation and are ``nan``),
 ``setpoint`` ahead of each step, ``/clock``, one ``step_events`` message per step with the
-metrics the sequencer computes (:func:`~friction_drive_axis.core.steps.report.step_event_values`)
-and the configuration records. Receive times are the stamps plus a fixed latency.
+metrics the sequencer computes (:func:`~friction_drive_axis.core.steps.report.step_event_values`),
+the simulated backend's ``axis_driver/sim/true_state`` (unless ``true_state=False``) and the
+configuration records. Receive times are the stamps plus a fixed latency.
 
 For analysis tests, benchmarks and for trying ``analyze_bag`` / Foxglove without a ROS graph
 (the messages are serialized by the package's CDR codec and rclpy's serializer; no node runs).
@@ -69,8 +70,8 @@ def step_reports(config: AxisConfig, plan: StepPlan, result: SimulationResult, c
 def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
                         controller: str = 'pid+imc', namespace: str = interface.DEFAULT_NAMESPACE,
                         recorder: Optional[RecorderConfig] = None, latency_ns: int = 150_000,
-                        events: bool = True, params_text: Optional[str] = None
-                        ) -> SimulationResult:
+                        events: bool = True, params_text: Optional[str] = None,
+                        true_state: bool = True) -> SimulationResult:
     """
     Simulate ``plan`` and write it as a bag folder at ``path`` (which must not exist).
 
@@ -83,6 +84,7 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     :param latency_ns: receive time minus stamp of every message.
     :param events: write ``step_events`` (else only the signals and set-points).
     :param params_text: the parameters-file text to store (default: the config, dumped).
+    :param true_state: write the true state, as a sim driver with ``publish_true_state`` does.
     :returns: the simulation.
     """
     cfg = with_overrides(with_controller(config, controller),
@@ -111,6 +113,7 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     setpoints = topic(interface.SETPOINT, latched)
     clock = topic(interface.CLOCK)
     step_events = topic(interface.STEP_EVENTS, latched) if events else None
+    truth = topic(interface.SIM_TRUE_STATE_IN_NAMESPACE, ticked=True) if true_state else None
     joint = [cfg.shared.joint_name]
     signals = result.signals
     state_cols = [signals[_STATE_SIGNALS[f]] if f in _STATE_SIGNALS else None
@@ -123,6 +126,7 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     due = sorted(((r.window_end_ns + 6 * period, r.step_id), r)
                  for r in step_reports(cfg, plan, result, controller)) if events else []
     y, applied, command = signals['y_m'], signals['applied_n'], signals['command_n']
+    x_true, v_true, friction = signals['x_true_m'], signals['v_true_m_s'], signals['friction_n']
     dt = cfg.shared.dt_s
     for k in range(result.ticks):
         t = k * period
@@ -135,6 +139,10 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
         recording.write(states, encode_joint_state(t, joint, [float(y[k])], [velocity],
                                                    [float(applied[k - 1]) if k else 0.0]), log)
         recording.write(clock, encode_clock(t), log)
+        if truth is not None:
+            recording.write(truth, encode_joint_state(t, joint, [float(x_true[k])],
+                                                      [float(v_true[k])], [float(friction[k])]),
+                            log)
         recording.write(commands, encode_joint_state(t, joint, effort=[float(command[k])]),
                         log + latency_ns)
         recording.write(record, encode_joint_state(t, STATE_FIELDS, rows[k].tolist()),

@@ -18,7 +18,9 @@ PNG = b'\x89PNG\r\n\x1a\n'
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
     root = tmp_path_factory.mktemp('cli_bags')
-    plan = make_plan((25e-9, -25e-9, 25e-9), 0.3, start_s=0.2)
+    # a 1 s dwell as in the README tables: PID's steps must be measurably complete enough to
+    # be significant (with 0.3 s its creep over a 60 ms steady state is not a resolved move)
+    plan = make_plan((25e-9, -25e-9, 25e-9), 1.0, start_s=0.2)
     write_simulated_bag(root / 'pid', CONFIG, plan, 'pid')
     write_simulated_bag(root / 'imc', CONFIG, plan, 'pid+imc')
     return root
@@ -34,17 +36,25 @@ def test_table_and_json(bags, capsys):
     code, out, err = run(capsys, bags / 'imc')
     assert code == 0, err
     lines = out.splitlines()
-    assert lines[0].split()[:4] == ['plan', 'step', 'ctrl', 'size']
+    assert lines[0].startswith('configuration: sim backend, 2000 Hz lockstep, Kp 0.236 N/um')
+    assert 'IMC order 2 at 300 Hz' in lines[0] and 'encoder 16nm' in lines[0]
+    assert lines[1].split()[:5] == ['plan', 'step', 'ctrl', 'cut', 'size']
     assert len([line for line in lines if line.strip().endswith('same')]) == 3
-    assert 'pid+imc: 3 steps, median t50' in out
+    assert 'pid+imc: 3 steps; 3 significant, 3 accurate, 3 resolved; median' in out
+    assert 'true jitter at rest' in out
     code, out, err = run(capsys, bags / 'imc', '--json')
     data = json.loads(out)
     assert code == 0 and data['bag']['step_source'] == 'step_events'
-    assert data['bag']['joint_states_samples'] == 2200 and data['bag']['closed']
+    assert data['bag']['joint_states_samples'] == 6400 and data['bag']['closed']
     assert [s['matches_live'] for s in data['steps']] == [True] * 3
     assert all(0.0 < s['delay_s'] < 0.03 for s in data['steps'])
     assert data['live_comparison'] == {'steps_with_live_metrics': 3, 'steps_matching': 3}
     assert data['timing']['period_stamp']['p50_s'] == pytest.approx(5e-4)
+    assert data['configuration']['imc_cutoff_hz'] == 300.0
+    # the bag of the sim backend holds the true state: the true metrics come from it
+    assert all(1e-10 < s['true_jitter_rms_m'] < 5e-9 and 0.0 < s['true_delay_s'] < 0.03
+               for s in data['steps'])
+    assert data['comparison'] is None  # one controller only
     code, out, _ = run(capsys, bags / 'imc', '--json', '--ignore-events')
     ignored = json.loads(out)
     assert ignored['bag']['step_source'] == 'setpoints'
@@ -76,9 +86,12 @@ def test_compare_pid_against_pid_imc(bags, tmp_path, capsys):
     data = json.loads(out)
     assert data['compare']['delay_removed_fraction'] > 0.9
     assert set(data['compare']['combined_summary']) == {'pid', 'pid+imc', 'all'}
+    both = data['compare']['comparison']
+    assert both['imc_true_jitter_rms_m'] > both['pid_true_jitter_rms_m'] > 0.0  # the price
+    assert both['flags'] == [] and both['pid_steps'] == both['imc_steps'] == 3
     assert (tmp_path / 'compare.png').read_bytes().startswith(PNG)
     code, out, _ = run(capsys, bags / 'pid', '--compare', bags / 'imc')
-    assert 'both bags: PID + IMC removes' in out
+    assert 'both bags: PID + IMC removes' in out and 'true jitter at rest' in out
 
 
 def test_truncated_bag_is_read_with_a_warning(bags, tmp_path, capsys):
@@ -91,7 +104,7 @@ def test_truncated_bag_is_read_with_a_warning(bags, tmp_path, capsys):
     assert 'warning:' in err and 'truncated' in err
     report = json.loads(out)
     assert report['bag']['truncated'] and not report['bag']['closed']
-    assert 0 < report['bag']['joint_states_samples'] < 2200
+    assert 0 < report['bag']['joint_states_samples'] < 6400
 
 
 def other_profile(path):

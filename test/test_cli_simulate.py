@@ -56,7 +56,11 @@ def test_out_writes_every_tick(tmp_path, capsys, suffix):
 def test_table_output(capsys):
     assert simulate.main(['--steps', '1', '--dwell', '0.3']) == 0
     out = capsys.readouterr().out
-    assert 't50 ms' in out and 'resolved' in out and 'median dt' in out
+    lines = out.splitlines()
+    assert lines[0].startswith('pid+imc at 2000 Hz (lockstep), Kp 0.236 N/um')
+    assert lines[1].split()[:3] == ['step', 'size', 't50'] and lines[2].split()[:2] == ['nm', 'ms']
+    assert 'resolved' in out and 'median dt' in out and 'true jitter at rest' in out
+    assert 'resolution floor' in out
 
 
 @pytest.mark.parametrize('argv, needle', [(['--step', '0'], 'step_size_m'),

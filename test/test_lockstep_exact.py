@@ -4,12 +4,13 @@ THE bit-for-bit test: a lockstep ROS run of driver + controller equals ``simulat
 Friction (Dahl) and encoder noise on, a fixed seed, a plan with absolute step times whose
 set-points the test publishes as the sequencer does (reliable, keep-all, transient-local, each
 stamped with its effective time) to a running controller before the driver starts. Every
-joint_states, joint_command and controller_state sample of the plan's duration is compared with
-the offline simulation with ``np.array_equal``: any difference in the last bit fails.
+joint_states, joint_command, controller_state and ``~/sim/true_state`` sample of the plan's
+duration is compared with the offline simulation with ``np.array_equal``: any difference in the
+last bit fails.
 """
 
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
-from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
+from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS, SIM_TRUE_STATE_IN_NAMESPACE
 import node_helpers as nh
 import numpy as np
 import pytest
@@ -29,16 +30,18 @@ def test_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
     assert config.shared.encoder.effective[0] > 0.0  # noise on
     plan = make_plan(step_sizes('reverse', 25e-9, 3), 0.3, start_s=0.1)
     run = nh.start_lockstep_run(ros_graph, config, plan, 'exact.yaml',
-                                ('joint_states', 'joint_command', 'controller_state'))
+                                ('joint_states', 'joint_command', 'controller_state',
+                                 SIM_TRUE_STATE_IN_NAMESPACE))
     sim, client, controller, driver = run.sim, run.client, run.controller, run.driver
-    states, commands, records = run.recorders.values()
+    states, commands, records, truth = run.recorders.values()
     ticks = sim.ticks
     period_ns = config.shared.period_ns
 
     last_ns = (ticks - 1) * period_ns
 
     def complete() -> bool:  # reliable, in order: the last tick in means all are in
-        return all((rec.last_stamp_ns() or -1) >= last_ns for rec in (states, commands, records))
+        return all((rec.last_stamp_ns() or -1) >= last_ns
+                   for rec in (states, commands, records, truth))
     assert client.spin_until(complete, 60.0), (
         f'{len(states)}/{len(commands)}/{len(records)} of {ticks} samples\n'
         + ros_graph.output(driver)[-2000:] + ros_graph.output(controller)[-2000:])
@@ -60,6 +63,12 @@ def test_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
         expected = getattr(sim, name)
         assert np.array_equal(column, expected), (
             f'controller_state {name} differs first at tick {_first(column, expected)}')
+    # the sim backend's true state (~/sim/true_state, on by default) is simulate's, bit for bit
+    true_by_stamp = nh.by_stamp(truth.messages())
+    true_x = np.array([true_by_stamp[k * period_ns].position[0] for k in range(ticks)])
+    true_v = np.array([true_by_stamp[k * period_ns].velocity[0] for k in range(ticks)])
+    assert np.array_equal(true_x, sim.x_true_m) and np.array_equal(true_v, sim.v_true_m_s)
+    assert 0.0 < np.max(np.abs(true_x - y)) < 20e-9  # the encoder's noise, not a copy
     # the steps really happened: the run is not a trivial hold
     assert np.ptp(sim.target_m) == pytest.approx(25e-9)
     assert abs(np.mean(y[-200:]) - plan.steps[-1].target_m) < 5e-9

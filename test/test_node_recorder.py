@@ -17,6 +17,7 @@ from friction_drive_axis.core.config.params_file import (dump_params_file, load_
                                                          with_overrides)
 from friction_drive_axis.core.steps.report import parse_step_event
 from friction_drive_axis.share import config_path
+from friction_drive_axis.timebase import ns_to_s
 import pytest
 from recorder_helpers import (NAMESPACE, RECORDER, recorder_params, recorder_status, spawn_fixture,
                               subscribe_diagnostics, wait_for_output)
@@ -186,8 +187,10 @@ def test_lockstep_run_recomputed_from_the_bag_equals_the_live_metrics(
     recomputed = report['steps']
     assert len(recomputed) == len(live) == 4
     for got, want in zip(recomputed, sorted(live, key=lambda r: r.step_id)):
-        assert (got['time_s'], got['window_end_s']) == (want.command_stamp_ns * 1e-9,
-                                                        want.window_end_ns * 1e-9)
+        # (seconds as everything times samples: ns_to_s, not ns * 1e-9, which differs in the
+        # last bit for some stamps)
+        assert (got['time_s'], got['window_end_s']) == (ns_to_s(want.command_stamp_ns),
+                                                        ns_to_s(want.window_end_ns))
         expected = jsonable(want.metrics.as_dict())
         for name in COMPARED_FIELDS:
             assert got[name] == expected[name], (name, got[name], expected[name])

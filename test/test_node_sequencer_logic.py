@@ -9,7 +9,7 @@ from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.control.controller import AxisController
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
-from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics
+from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, TRUE_FIELDS
 from friction_drive_axis.core.steps.report import (format_length, format_step_reply,
                                                    parse_step_event, step_event_values, StepReport,
                                                    windows_of)
@@ -39,7 +39,7 @@ class Axis:
         self.seq = StepSequencer(cfg.shared, cfg.sequencer)
         self.schedule = SetpointSchedule()
         self.k = 0
-        self.t_ns, self.y = [], []
+        self.t_ns, self.y, self.x_true = [], [], []
         self.setpoints, self.reports, self.finished = [], [], []
 
     def take(self, actions) -> None:
@@ -47,7 +47,8 @@ class Axis:
             if isinstance(a, SetpointCommand):
                 assert a.time_ns > self.k * PERIOD_NS - PERIOD_NS, 'late set-point'
                 self.setpoints.append(a)
-                self.schedule.push(a.time_ns, a.target_m)
+                self.schedule.push(a.time_ns, a.target_m, a.max_velocity_m_s,
+                                   a.max_acceleration_m_s2)
             elif isinstance(a, StepReport):
                 self.reports.append(a)
             else:
@@ -63,7 +64,9 @@ class Axis:
         self.y.append(y)
         self.take(self.seq.on_sample(t_ns, y))
         target = self.schedule.advance(t_ns)
+        self.ctrl.set_move_limits(*self.schedule.current_limits)  # as the controller node does
         u = self.ctrl.update(y, self.ctrl.target_m if target is None else target)
+        self.x_true.append(self.plant.position_m)
         self.plant.apply(u)
         self.k += 1
 
@@ -140,7 +143,7 @@ def test_single_step_window_ends_after_the_settle_plus_a_steady_state_hold(stepp
     m = axis.seq.config.metrics
     for report in axis.reports:
         length = (report.window_end_ns - report.command_stamp_ns) * 1e-9
-        confirmed = report.metrics.settling_time_s + m.settle_dwell_s
+        confirmed = report.metrics.in_position_s + m.in_position_dwell_s
         assert length >= confirmed / (1.0 - m.steady_state_fraction) - 1e-12
         assert length >= m.baseline_s / m.steady_state_fraction - 1e-12
         assert length < max(confirmed / (1.0 - m.steady_state_fraction),
@@ -158,10 +161,15 @@ def test_single_step_metrics_equal_the_analysis_of_the_whole_recording(stepped_a
 def test_reply_line_holds_the_metrics(stepped_axis):
     axis, _, (_, done_f, _), _ = stepped_axis
     m = axis.reports[0].metrics
+    assert math.isfinite(m.settling_time_s) and m.resolved  # this fixture's step
     assert done_f.message == (
         f'+25.0 nm (target {format_length(axis.reports[0].target_m)}): '
-        f't90 {m.t90_s * 1e3:.1f} ms, settled {m.settling_time_s * 1e3:.1f} ms, '
-        f'ss RMS {m.steady_state_error_rms_m * 1e9:.1f} nm, resolved')
+        f'in position {m.in_position_s * 1e3:.1f} ms, t90 {m.t90_s * 1e3:.1f} ms, '
+        f'settled {m.settling_time_s * 1e3:.1f} ms (last exit from '
+        f'+-{format_length(m.settling_band_m)}), '
+        f'ss error {format_length(m.steady_state_error_mean_m, True)}, '
+        f'ss RMS {format_length(m.steady_state_error_rms_m)}, '
+        f'resolved (moved {format_length(m.shift_m, True)} +- {format_length(m.shift_se_m)})')
 
 
 @pytest.fixture(scope='module')
@@ -183,7 +191,8 @@ def test_run_reports_every_step_with_the_plan_metrics(run_axis):
     assert np.all(np.diff(stamps) == 600 * PERIOD_NS)
     assert [r.window_end_ns for r in axis.reports] == stamps[1:] + [stamps[-1] + 600 * PERIOD_NS]
     assert [s.time_ns for s in axis.setpoints] == stamps
-    assert all(r.metrics.resolved and r.settled for r in axis.reports)
+    assert all(r.metrics.resolved and math.isfinite(r.metrics.settling_time_s)
+               and r.in_position for r in axis.reports)
     assert [r.metrics.first_after_reversal for r in axis.reports] == [False, True, True, True]
     full = full_analysis(axis, axis.reports)
     for report, reference in zip(axis.reports, full):
@@ -273,6 +282,34 @@ def test_move_to_goes_to_the_absolute_target():
     assert abs(axis.mean_y(0.02) - 200e-9) < 5e-9
 
 
+def test_a_far_move_to_approaches_on_the_profile_with_less_overshoot():
+    """A 1 um ~/move_to: the set-point carries the move profile; a step overshoots more."""
+    def move(**overrides):
+        axis = Axis(config(**overrides))
+        axis.run(0.05)
+        started = axis.start('start_move', 1e-6)
+        done = axis.until_finished()
+        [report] = done.reports
+        k0 = round(report.command_stamp_ns / PERIOD_NS)
+        peak = max(axis.x_true[k0:]) - 1e-6
+        return started, done, axis.setpoints[-1], peak
+    started, done, sp, peak = move()
+    c = config().sequencer
+    assert (sp.max_velocity_m_s, sp.max_acceleration_m_s2) == (
+        c.move_max_velocity_m_s, c.move_max_acceleration_m_s2)
+    assert 'on the move profile' in started.message
+    assert done.success and 'in position' in done.message and 'resolved' in done.message
+    step_started, step_done, step_sp, step_peak = move(**{'sequencer.move_profile_min_m': 0.0})
+    assert (step_sp.max_velocity_m_s, step_sp.max_acceleration_m_s2) == (0.0, 0.0)
+    assert 'profile' not in step_started.message
+    assert peak < 0.3 * step_peak and step_peak > 30e-9  # true overshoot: ~8 nm against ~70
+    # below the threshold a move stays a step
+    axis = Axis(config())
+    axis.run(0.05)
+    axis.start('start_move', 200e-9)
+    assert axis.setpoints[-1].max_velocity_m_s == 0.0
+
+
 def test_a_step_that_cannot_settle_times_out():
     cfg = config(**{'sequencer.settle_timeout_s': 0.2})
     seq = StepSequencer(cfg.shared, cfg.sequencer)
@@ -288,9 +325,10 @@ def test_a_step_that_cannot_settle_times_out():
             break
     [done] = finished
     [report] = done.reports
-    assert not done.success and report.timed_out and not report.settled
+    assert not done.success and report.timed_out and not report.in_position
     assert report.window_end_ns - report.command_stamp_ns == 400 * PERIOD_NS
-    assert 'not settled' in done.message and 'timed out after 0.2 s' in done.message
+    assert 'not in position after 0.2 s' in done.message
+    assert 'timed out after 0.2 s' in done.message
     assert 'NOT resolved' in done.message
 
 
@@ -336,11 +374,12 @@ def test_step_event_round_trip(stepped_axis):
     keys = [k for k, _ in values]
     assert keys[:len(STEP_EVENT_KEYS)] == list(STEP_EVENT_KEYS)
     assert set(STEP_EVENT_WINDOW_KEYS) <= set(keys) and len(keys) == len(set(keys))
-    assert {f.name for f in fields(StepMetrics)} <= set(keys)
+    assert {f.name for f in fields(StepMetrics)} - set(TRUE_FIELDS) <= set(keys)
+    assert not set(TRUE_FIELDS) & set(keys)  # the sequencer does not know the true position
     parsed = parse_step_event(dict(values))
     assert step_event_values(parsed) == values
     assert parsed.metrics.t90_s == report.metrics.t90_s  # repr() round-trips exactly
-    assert dict(values)['settle_stamp_ns'] == str(report.settle_stamp_ns)
+    assert dict(values)['in_position_stamp_ns'] == str(report.in_position_stamp_ns)
     with pytest.raises(ValueError, match='without'):
         parse_step_event({k: v for k, v in values if k != 'plan_id'})
     assert format_step_reply(parsed) == format_step_reply(report)

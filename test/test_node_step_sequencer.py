@@ -27,8 +27,11 @@ NS = '/axis'
 SEQ = f'{NS}/step_sequencer'
 PERIOD_NS = 500_000
 NOISE_STD_M = 2.67e-9
-REPLY = re.compile(r'^([+-]\d+\.\d) nm \(target (-?\d+\.\d) nm\): t90 (\d+\.\d) ms, '
-                   r'settled (\d+\.\d) ms, ss RMS (\d+\.\d) nm, resolved$')
+REPLY = re.compile(r'^([+-]\d+\.\d) nm \(target (-?\d+\.\d+) nm\): in position (\d+\.\d) ms, '
+                   r't90 (\d+\.\d) ms, (settled \d+\.\d ms \(last exit from \+-\d+\.\d+ nm\)|'
+                   r'not settled inside the window \(band \+-\d+\.\d+ nm\)), '
+                   r'ss error [+-]\d+\.\d+ nm, ss RMS \d+\.\d+ nm, '
+                   r'resolved \(moved [+-]\d+\.\d+ nm \+- \d+\.\d+ nm\)$')
 
 
 class Axis:
@@ -179,7 +182,8 @@ def test_run_of_a_reverse_plan_publishes_four_step_events(axis):
     assert [r.window_end_ns for r in reports] == stamps[1:] + [stamps[-1] + 600 * PERIOD_NS]
     for r in reports:
         assert r.controller == 'pid+imc'
-        assert r.metrics.resolved and r.settled and not (r.timed_out or r.aborted)
+        assert r.metrics.resolved and r.in_position and not (r.timed_out or r.aborted)
+        assert math.isfinite(r.metrics.settling_time_s)
         assert (r.samples, r.missing_samples) == (600, 0)  # every sample of every window
         assert abs(r.metrics.steady_state_error_mean_m) < 5e-9
         assert math.isfinite(r.metrics.t90_s) and r.metrics.t90_s < 0.1

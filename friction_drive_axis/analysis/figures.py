@@ -2,7 +2,8 @@
 The figures of a bag report (matplotlib ``Figure`` objects, no pyplot: no display needed).
 
 * :func:`run_figure`: measured position and set-point over the run, like the paper's figs. 14
-  and 15, with the encoder noise band (+-3 sigma around the set-point) shaded;
+  and 15, with the encoder noise band (+-3 sigma around the set-point) shaded and the periods
+  when the driver's output was off or faulted marked;
 * :func:`overlay_figure`: every step aligned at its step time, direction-normalised, per
   controller, with their mean;
 * :func:`compare_figure`: mean aligned response and Delta-t per controller (and per bag, with
@@ -17,7 +18,8 @@ Lengths in nm and times in ms or s, as people read them; every function returns 
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep
+from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep, disabled_spans
+from friction_drive_axis.analysis.time_bases import Signals
 from friction_drive_axis.analysis.timing import RecordedTiming
 from friction_drive_axis.core.steps.metrics import centred_average
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
@@ -70,6 +72,11 @@ def run_figure(analysis: Analysis, title: str = '') -> Figure:
     ax = fig.add_subplot()
     tt, yy = decimate(t, y * NM)
     ax.plot(tt, yy, lw=0.5, color='0.35', label='measured position', rasterized=True)
+    sig = Signals(run, begin, end)
+    if sig.x_true_m is not None:
+        tt, yy = decimate(ns_to_s(sig.stamp_ns - t0), sig.x_true_m * NM)
+        ax.plot(tt, yy, lw=0.6, color='tab:blue', label='true position (simulated axis)',
+                rasterized=True)
     sp = run.setpoints
     noise = run.config.shared.encoder.effective[0] if run.config else 0.0
     if len(sp):
@@ -88,10 +95,15 @@ def run_figure(analysis: Analysis, title: str = '') -> Figure:
                 ax.fill_between(edges, band - 3 * noise * NM, band + 3 * noise * NM,
                                 color='tab:orange', alpha=0.25, lw=0,
                                 label=f'encoder noise band (+-3 sigma = {3 * noise * NM:.1f} nm)')
+    segment = analysis.segments.index((begin, end)) if (begin, end) in analysis.segments else 0
     for s in analysis.steps:
-        if s.segment == analysis.segments.index((begin, end)):
+        if s.segment == segment:
             ax.axvline(ns_to_s(s.time_ns - t0), color=COLORS.get(s.controller, 'k'), lw=0.4,
                        alpha=0.5)
+    if len(stamp):
+        for k, (b, e) in enumerate(disabled_spans(run, sig)):
+            ax.axvspan(ns_to_s(b - t0), ns_to_s(e - t0), color='tab:red', alpha=0.15, lw=0,
+                       label='output off or faulted' if k == 0 else None)
     ax.set_xlabel('time [s]')
     ax.set_ylabel('position [nm]')
     ax.set_title(title or 'Position and set-point')

@@ -3,7 +3,8 @@ Delta-t of recorded steps: each plan re-simulated on the frictionless plant.
 
 The plan (the same controller, steps and windows) is shifted to start at :data:`NOMINAL_START_S`
 and run without friction with :func:`~friction_drive_axis.core.simulation.closed_loop.simulate`;
-``delay_s = t50 - t50(nominal)``, as ``simulate`` computes it.
+``delay_s = t50 - t50(nominal)``, as ``simulate`` computes it (and ``true_delay_s`` from the
+true positions, where the bag has them).
 """
 
 from typing import Dict, List, Sequence
@@ -50,6 +51,6 @@ def nominal_metrics(config: AxisConfig, controller: str, reports: Sequence[StepR
                           ns_to_s(r.window_end_ns + shift)) for r in ordered]
     t_s = ns_to_s(np.arange(result.ticks, dtype=np.int64) * cfg.shared.period_ns)
     metrics = analyze_steps(t_s, result.y_m, shifted, cfg.sequencer.metrics,
-                            cfg.shared.encoder.effective[0])
+                            cfg.shared.encoder.effective[0], x_true=result.x_true_m)
     cache[key] = metrics
     return metrics

@@ -3,7 +3,8 @@ The axis signals of a bag as numpy arrays, ready for step analysis and figures.
 
 One pass over the bag (:class:`~friction_drive_axis.bag.reader.BagReader`) decodes the topics
 of one axis namespace (``friction_drive_axis.interface``): ``joint_states``, ``joint_command``,
-``setpoint``, ``controller_state``, ``enabled``, ``step_events``, ``/diagnostics`` and
+``setpoint``, ``controller_state``, ``enabled``, ``step_events``, the simulated backend's
+``axis_driver/sim/true_state`` (when the bag has it), ``/diagnostics`` and
 ``/parameter_events`` (:mod:`~friction_drive_axis.analysis.parameter_changes`). Times are
 integer nanoseconds: ``stamp_ns`` the header stamp (what the analysis times everything by),
 ``log_ns`` the recorder's receive time. The run's configuration comes from the bag's own
@@ -83,6 +84,8 @@ class RecordedRun:
     truncated: bool = False
     size_bytes: int = 0
     parameter_changes: List[ParameterChange] = field(default_factory=list)
+    #: the carriage's true state (a simulated backend's ~/sim/true_state; empty: not known)
+    true_state: Series = field(default_factory=lambda: Series.empty(TRUE_STATE_COLUMNS))
 
     @property
     def rosbag2_metadata(self) -> Optional[Dict[str, Any]]:
@@ -152,6 +155,10 @@ def _first(values: Sequence[float]) -> float:
     return values[0] if values else float('nan')
 
 
+def _or_zero(values: Sequence[float]) -> float:
+    return values[0] if values else 0.0
+
+
 def _status_records(msg: Any, log: int) -> List[StatusRecord]:
     stamp = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
     out = []
@@ -177,8 +184,13 @@ def load_run(path: Path, namespace: Optional[str] = None,
 
 
 _AXIS_TOPICS = ((interface.JOINT_STATES, 3), (interface.JOINT_COMMAND, 1),
-                (interface.SETPOINT, 1), (interface.CONTROLLER_STATE, 0),
-                (interface.ENABLED, 1), (interface.STEP_EVENTS, 0))
+                (interface.SETPOINT, 3), (interface.CONTROLLER_STATE, 0),
+                (interface.ENABLED, 1), (interface.STEP_EVENTS, 0),
+                (interface.SIM_TRUE_STATE_IN_NAMESPACE, 3))
+#: the columns of :attr:`RecordedRun.true_state`
+TRUE_STATE_COLUMNS = ('position', 'velocity', 'friction')
+#: the columns of :attr:`RecordedRun.setpoints` (the limits are 0 for a step)
+SETPOINT_COLUMNS = ('target', 'max_velocity', 'max_acceleration')
 
 
 class _Axis:
@@ -234,23 +246,24 @@ def _load(reader: BagReader, namespace: Optional[str], progress: Optional[Progre
     return RecordedRun(
         Path(reader.path), ns, dict(reader.topics), js,
         cols[interface.JOINT_COMMAND].series(('effort',)),
-        cols[interface.SETPOINT].series(('target',)),
+        cols[interface.SETPOINT].series(SETPOINT_COLUMNS),
         cols[interface.CONTROLLER_STATE].series(axis.state_names or ()),
         cols[interface.ENABLED].series(('enabled',)),
         sorted(axis.events, key=lambda e: e.log_ns), diagnostics, config, source,
         list(reader.metadata), list(reader.warnings), reader.truncated, reader.size_bytes,
-        changes)
+        changes, cols[interface.SIM_TRUE_STATE_IN_NAMESPACE].series(TRUE_STATE_COLUMNS))
 
 
 def _take(role: str, msg: Any, log: int, axis: _Axis) -> None:
     cols = axis.cols
-    if role == interface.JOINT_STATES:
+    if role in (interface.JOINT_STATES, interface.SIM_TRUE_STATE_IN_NAMESPACE):
         cols[role].add(msg.stamp_ns, log, (_first(msg.position), _first(msg.velocity),
                                            _first(msg.effort)))
     elif role == interface.JOINT_COMMAND:
         cols[role].add(msg.stamp_ns, log, (_first(msg.effort),))
     elif role == interface.SETPOINT:
-        cols[role].add(msg.stamp_ns, log, (_first(msg.position),))
+        cols[role].add(msg.stamp_ns, log, (_first(msg.position), _or_zero(msg.velocity),
+                                           _or_zero(msg.effort)))
     elif role == interface.CONTROLLER_STATE:
         if axis.state_names is None:
             axis.state_names = msg.name

@@ -2,9 +2,12 @@
 The bag report as data, text table, CSV and one self-contained HTML page.
 
 :func:`report_data` is the JSON document (SI units, ``null`` for missing values):
-the bag (topics, counts, warnings, configuration source), the steps (recomputed metrics, live
-metrics and the fields where they differ), the summaries per controller, the Delta-t removed by
-the IMC, the loop timing. :func:`format_table` renders the steps in nm and ms (the table of
+the run's configuration (gains, IMC cut-off and mode, encoder, rate), the bag (topics, counts,
+warnings, configuration source), the steps (recomputed metrics, live metrics and the fields
+where they differ, whether each was cut short or ran while the output was off), the summaries
+per controller (with the counts behind every median), the IMC's gain next to its price (Delta-t
+removed and the true jitter at rest of both, flagged when few steps or a parameter change are
+behind it), the loop timing. :func:`format_table` renders the steps in nm and ms (the table of
 :mod:`~friction_drive_axis.analysis.step_table`); :func:`write_csv` writes ``steps.csv`` and
 ``summary.csv``; :func:`write_html` writes the report with every figure embedded as a base64
 PNG.
@@ -19,21 +22,54 @@ from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
 from friction_drive_axis import __version__
-from friction_drive_axis.analysis.step_table import (fixed, metric_cells, metric_heads,
+from friction_drive_axis.analysis.step_table import (fixed, LEGEND, metric_cells, metric_heads,
                                                      metrics_table)
 from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep
 from friction_drive_axis.analysis.timing import RecordedTiming
+from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.steps.summary import format_comparison
 from friction_drive_axis.timebase import ns_to_s
 from matplotlib.figure import Figure
 
-STEP_COLUMNS = ('plan_id', 'step_id', 'kind', 'controller', 'time_s', 'window_end_s')
+STEP_COLUMNS = ('plan_id', 'step_id', 'kind', 'controller', 'time_s', 'window_end_s', 'aborted',
+                'faulted')
+
+
+def run_configuration(config: Optional[AxisConfig]) -> Dict[str, Any]:
+    """Return what a reader needs to know the run by: gains, IMC, encoder, rate, DAC."""
+    if config is None:
+        return {}
+    noise, resolution = config.shared.encoder.effective
+    pid, imc = config.controller.pid, config.controller.imc
+    return {'rate_hz': config.shared.rate_hz, 'clock_mode': config.shared.clock_mode,
+            'dac_bits': config.shared.dac_bits, 'encoder_preset': config.shared.encoder.preset,
+            'encoder_noise_std_m': noise, 'encoder_resolution_m': resolution,
+            'kp_n_per_m': pid.kp_n_per_m, 'ki_n_per_m_s': pid.ki_n_per_m_s,
+            'kd_n_s_per_m': pid.kd_n_s_per_m, 'imc_enabled_at_start': imc.enabled,
+            'imc_cutoff_hz': imc.cutoff_hz, 'imc_order': imc.order,
+            'imc_model_input': imc.model_input, 'friction': config.driver.plant.friction.model,
+            'backend': config.driver.backend}
+
+
+def format_configuration(c: Dict[str, Any]) -> str:
+    """Return the run's configuration as one line for people (empty without one)."""
+    if not c:
+        return ''
+    return (f'configuration: {c["backend"]} backend, {c["rate_hz"]:g} Hz {c["clock_mode"]}, '
+            f'Kp {c["kp_n_per_m"] * 1e-6:.3g} N/um, Ki {c["ki_n_per_m_s"] * 1e-6:.3g} '
+            f'N/(um s), Kd {c["kd_n_s_per_m"] * 1e-3:.3g} kN s/m, IMC order {c["imc_order"]} at '
+            f'{c["imc_cutoff_hz"]:g} Hz ({c["imc_model_input"]} model input), encoder '
+            f'{c["encoder_preset"]} (sigma {c["encoder_noise_std_m"] * 1e9:.3g} nm, counts '
+            f'{c["encoder_resolution_m"] * 1e9:g} nm), {c["dac_bits"]}-bit DAC, friction '
+            f'{c["friction"]}')
 
 
 def step_data(step: AnalyzedStep) -> Dict[str, Any]:
     """Return one step as a flat mapping (metrics, then live metrics and mismatches)."""
     out: Dict[str, Any] = {'plan_id': step.plan_id, 'step_id': step.step_id, 'kind': step.kind,
                            'controller': step.controller, 'time_s': ns_to_s(step.time_ns),
-                           'window_end_s': ns_to_s(step.window_end_ns)}
+                           'window_end_s': ns_to_s(step.window_end_ns),
+                           'aborted': step.aborted, 'faulted': step.faulted}
     out.update(step.metrics.as_dict())
     out['live'] = step.live.as_dict() if step.live is not None else None
     out['matches_live'] = (not step.mismatches()) if step.live is not None else None
@@ -63,9 +99,11 @@ def report_data(analysis: Analysis, timing: RecordedTiming,
     """Return the whole report as a JSON-ready mapping."""
     out: Dict[str, Any] = {
         'tool': f'analyze_bag (friction_drive_axis {__version__})',
+        'configuration': run_configuration(analysis.run.config),
         'bag': bag_data(analysis),
         'steps': [step_data(s) for s in analysis.steps],
         'summary': analysis.summaries(),
+        'comparison': analysis.comparison(),
         'delay_removed_fraction': analysis.delay_removed_fraction(),
         'timing': timing.summary(),
     }
@@ -73,37 +111,66 @@ def report_data(analysis: Analysis, timing: RecordedTiming,
     out['live_comparison'] = {'steps_with_live_metrics': len(live),
                               'steps_matching': sum(not s.mismatches() for s in live)}
     if compare is not None:
-        both = Analysis(analysis.run, 'combined', analysis.steps + compare.steps, [])
-        out['compare'] = {'bag': bag_data(compare),
+        both = combined(analysis, compare)
+        out['compare'] = {'configuration': run_configuration(compare.run.config),
+                          'bag': bag_data(compare),
                           'steps': [step_data(s) for s in compare.steps],
                           'summary': compare.summaries(),
                           'combined_summary': both.summaries(),
+                          'comparison': both.comparison(),
                           'delay_removed_fraction': both.delay_removed_fraction()}
     return out
+
+
+def combined(analysis: Analysis, other: Analysis) -> Analysis:
+    """Return the steps of two bags as one analysis (for a comparison across bags)."""
+    configs = {('first', k): v for k, v in analysis.plan_configs.items()}
+    configs.update({('second', k): v for k, v in other.plan_configs.items()})
+    return Analysis(analysis.run, 'combined', analysis.steps + other.steps, [], [], configs)
+
+
+def _cut(step: AnalyzedStep) -> str:
+    return 'faulted' if step.faulted else 'aborted' if step.aborted else ''
 
 
 def format_table(steps: Sequence[AnalyzedStep]) -> str:
     """Render the analyzed steps in nm and ms, one line each, compared with the live metrics."""
     return metrics_table(
-        [s.metrics for s in steps], f'{"plan":>4} {"step":>4} {"ctrl":>7}',
-        [f'{s.plan_id:>4} {s.step_id:>4} {s.controller:>7}' for s in steps],
+        [s.metrics for s in steps], f'{"plan":>4} {"step":>4} {"ctrl":>7} {"cut":>7}',
+        [f'{s.plan_id:>4} {s.step_id:>4} {s.controller:>7} {_cut(s):>7}' for s in steps],
         ['-' if s.live is None else ('same' if not s.mismatches() else 'DIFFERS') for s in steps])
 
 
+def format_controller_summary(controller: str, s: Dict[str, float]) -> str:
+    """Return one controller's medians, each with the steps behind it, and what was left out."""
+    n = int(s['steps'])
+
+    def ms(key: str) -> str:
+        return f'{fixed(s["median_" + key], 1e3, 0, 1).strip()} ms ({s["n_" + key]:.0f})'
+
+    def nm(key: str) -> str:
+        return f'{fixed(s["median_" + key], 1e9, 0, 2).strip()} nm ({s["n_" + key]:.0f})'
+    left_out = [f'{s[k]:.0f} {k}' for k in ('aborted', 'faulted') if s[k]]
+    return (f'{controller}: {n} steps' + (f' ({", ".join(left_out)}: left out)' if left_out
+                                          else '')
+            + f'; {s["significant"]:.0f} significant, {s["accurate"]:.0f} accurate, '
+            f'{s["resolved"]:.0f} resolved; median (steps behind it) t50 {ms("t50_s")}, dt '
+            f'{ms("delay_s")}, true dt {ms("true_delay_s")}, settling {ms("settling_time_s")} '
+            f'[{s["unsettled"]:.0f} unsettled], true settling {ms("true_settling_time_s")} '
+            f'[{s["true_unsettled"]:.0f} unsettled], in position {ms("in_position_s")}, ss RMS '
+            f'{nm("steady_state_error_rms_m")}, true jitter at rest {nm("true_jitter_rms_m")}')
+
+
 def format_summary(analysis: Analysis) -> str:
-    """Return one line per controller with the medians, and the Delta-t the IMC removed."""
+    """Return one line per controller with the medians, and the IMC's gain and price."""
     lines = []
     for controller, s in analysis.summaries().items():
         if controller == 'all' and len(analysis.by_controller()) < 2:
             continue
-        lines.append(f'{controller}: {int(s["steps"])} steps, median t50 '
-                     f'{fixed(s["median_t50_s"], 1e3, 0, 1).strip()} ms, median dt '
-                     f'{fixed(s["median_delay_s"], 1e3, 0, 1).strip()} ms, median ss RMS '
-                     f'{fixed(s["median_steady_state_error_rms_m"], 1e9, 0, 2).strip()} nm, '
-                     f'resolved {s["resolved_fraction"] * 100:.0f} %')
-    removed = analysis.delay_removed_fraction()
-    if math.isfinite(removed):
-        lines.append(f'PID + IMC removes {removed * 100:.1f} % of the median delta-t of PID')
+        lines.append(format_controller_summary(controller, s))
+    comparison = analysis.comparison()
+    if comparison is not None:
+        lines.append(format_comparison(comparison))
     return '\n'.join(lines)
 
 
@@ -185,29 +252,46 @@ def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: D
              f'{bag["duration_s"]:.2f} s, {bag["size_bytes"] / 1e6:.1f} MB; steps from '
              f'<b>{html.escape(bag["step_source"])}</b>; configuration from '
              f'{html.escape(bag["config_source"])}.</p>']
+    config_line = format_configuration(data['configuration'])
+    if config_line:
+        parts.append(f'<p><b>{html.escape(config_line)}</b></p>')
     for text in bag['warnings'] + bag['notes']:
         parts.append(f'<p class="warn">{html.escape(text)}</p>')
     parts.append('<h2>Summary</h2>')
     rows = []
+
+    def med(s: Dict[str, float], key: str, scale: float, digits: int) -> str:
+        return f'{_num(s["median_" + key], scale, digits)} ({s["n_" + key]:.0f})'
     for controller, s in data['summary'].items():
-        rows.append([controller, int(s['steps']), _num(s['median_t50_s'], 1e3, 1),
-                     _num(s['median_t90_s'], 1e3, 1), _num(s['median_settling_time_s'], 1e3, 1),
-                     _num(s['median_delay_s'], 1e3, 1),
-                     _num(s['median_steady_state_error_rms_m'], 1e9, 2),
-                     f'{s["resolved_fraction"] * 100:.0f} %'
-                     if math.isfinite(s['resolved_fraction']) else '-'])
-    parts.append(_table(['controller', 'steps', 'median t50 [ms]', 'median t90 [ms]',
-                         'median settling [ms]', 'median delta-t [ms]', 'median ss RMS [nm]',
-                         'resolved'], rows))
-    removed = data['delay_removed_fraction']
-    if isinstance(removed, float) and math.isfinite(removed):
-        parts.append(f'<p>PID + IMC removes <b>{removed * 100:.1f} %</b> of the median '
-                     'delta-t of PID alone.</p>')
+        rows.append([controller, int(s['steps']), int(s['aborted']), int(s['faulted']),
+                     f'{s["significant"]:.0f} / {s["accurate"]:.0f} / {s["resolved"]:.0f}',
+                     med(s, 't50_s', 1e3, 1), med(s, 'delay_s', 1e3, 1),
+                     med(s, 'true_delay_s', 1e3, 1), med(s, 'settling_time_s', 1e3, 1),
+                     int(s['unsettled']), med(s, 'true_settling_time_s', 1e3, 1),
+                     int(s['true_unsettled']), med(s, 'in_position_s', 1e3, 1),
+                     med(s, 'steady_state_error_rms_m', 1e9, 2),
+                     med(s, 'true_jitter_rms_m', 1e9, 2)])
+    parts.append(_table(['controller', 'steps', 'aborted', 'faulted',
+                         'significant / accurate / resolved', 'median t50 [ms] (n)',
+                         'median delta-t [ms] (n)', 'median true delta-t [ms] (n)',
+                         'median settling [ms] (n)', 'unsettled',
+                         'median true settling [ms] (n)', 'true unsettled',
+                         'median in position [ms] (n)', 'median ss RMS [nm] (n)',
+                         'median true jitter at rest [nm] (n)'], rows))
+    parts.append('<p>Medians take the complete steps (aborted and faulted ones are left out); '
+                 'delta-t, t50 and overshoot only steps whose move is significant and wider '
+                 'than twice its noise band; (n) is the number of steps behind each median.</p>')
+    comparison = data['comparison']
+    if comparison is not None:
+        text = html.escape(format_comparison(comparison)).replace('\n', '<br>')
+        parts.append(f'<p class="{"warn" if comparison["flags"] else ""}"><b>{text}</b></p>')
     if compare is not None:
         c = data['compare']
-        parts.append(f'<p>Compared with {html.escape(c["bag"]["path"])}: combined, PID + IMC '
-                     f'removes {_num(c["delay_removed_fraction"], 100.0, 1)} % of the median '
-                     'delta-t of PID.</p>')
+        both = c['comparison']
+        text = html.escape(format_comparison(both)).replace('\n', '<br>') if both else \
+            'no PID and PID + IMC steps to compare'
+        parts.append(f'<p>Compared with {html.escape(c["bag"]["path"])}, both bags: '
+                     f'{text}</p>')
     for stem, title in (('run', 'Position and set-point'), ('steps', 'Steps aligned'),
                         ('compare', 'PID against PID + IMC'), ('imc', 'IMC internals'),
                         ('timing', 'Loop timing')):
@@ -218,11 +302,13 @@ def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: D
     parts.append('<h2>Steps</h2>')
     rows = []
     for s in analysis.steps:
-        rows.append([s.plan_id, s.step_id, s.kind, s.controller, *metric_cells(s.metrics, False),
+        rows.append([s.plan_id, s.step_id, s.kind, s.controller, _cut(s) or '-',
+                     *metric_cells(s.metrics, False),
                      '-' if s.live is None else ('same' if not s.mismatches() else
                                                  'differs: ' + ', '.join(s.mismatches()))])
-    parts.append(_table(['plan', 'step', 'kind', 'controller', *metric_heads(True),
-                         'live metrics'], rows, left=4))
+    parts.append(_table(['plan', 'step', 'kind', 'controller', 'cut', *metric_heads(True),
+                         'live metrics'], rows, left=5))
+    parts.append(f'<p>{html.escape(LEGEND)}</p>')
     parts.append('<h2>Loop timing</h2>')
     rows = [[name, s['count'], _num(s['p50_s'], 1e3, 4), _num(s['p99_s'], 1e3, 4),
              _num(s['p999_s'], 1e3, 4), _num(s['max_s'], 1e3, 4)]

@@ -4,9 +4,10 @@ The steps of a recorded run found from its set-point changes, with the sequencer
 For a run without step events (or analyzed with ``ignore_events``): a set-point that differs
 from the one before it is a step. The steps of a plan (``~/run``) are those one configured dwell
 apart; their windows are exactly the sequencer's. An isolated step (``~/step_forward``,
-``~/move_to``) gets the sequencer's single-step window, replayed from the samples: the settle
-check every ``SETTLE_CHECK_S`` of sample time, the window then ending once its steady-state part
-starts after the settle was confirmed (at most ``settle_timeout_s``). Step sizes are the
+``~/move_to``) gets the sequencer's single-step window, replayed from the samples: the
+in-position check every ``SETTLE_CHECK_S`` of sample time, the window then ending once its
+steady-state part starts after the step was confirmed in position (at most
+``settle_timeout_s``). Step sizes are the
 configured ones when the set-points agree with them to 1e-15 m (they differ only by rounding).
 """
 
@@ -16,11 +17,13 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from friction_drive_axis.analysis.recorded import RecordedRun
 from friction_drive_axis.analysis.time_bases import segment_of, Signals
 from friction_drive_axis.core.config.axis import AxisConfig
-from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, StepWindow
+from friction_drive_axis.core.steps.metrics import empty_metrics, in_position_time_s, StepWindow
 from friction_drive_axis.core.steps.report import StepReport
-from friction_drive_axis.core.steps.windows import (close_after_ns, HOLD_MEAN_S, lead_ns,
-                                                    SETTLE_CHECK_S, settled_window_end_ns)
+from friction_drive_axis.core.steps.windows import (close_after_ns, HOLD_MEAN_S,
+                                                    in_position_window_end_ns, lead_ns,
+                                                    SETTLE_CHECK_S)
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
+import numpy as np
 
 #: set-points that differ from a configured step size by less than this are that size [m]
 SIZE_SNAP_M = 1e-15
@@ -115,14 +118,12 @@ def plans_from_setpoints(run: RecordedRun, config: AxisConfig, signals: Sequence
 def _report(step_id: int, plan_id: int, kind: str, step: Tuple[int, float, float],
             end_ns: int) -> StepReport:
     stamp, size, target = step
-    empty = StepMetrics(0, ns_to_s(stamp), size, 1 if size > 0 else -1, False, math.nan, target,
-                        *([math.nan] * 11), resolved=False)
-    return StepReport(step_id, plan_id, kind, size, target, stamp, end_ns, empty, 0, 0,
-                      controller='unknown')
+    return StepReport(step_id, plan_id, kind, size, target, stamp, end_ns,
+                      empty_metrics(ns_to_s(stamp), size, target), 0, 0, controller='unknown')
 
 
 def _single_step_end(sig: Signals, config: AxisConfig, step: Tuple[int, float, float]) -> int:
-    """Replay the sequencer's settle check of a single step; return its window end [ns]."""
+    """Replay the sequencer's in-position check of a single step; return its window end [ns]."""
     stamp, size, target = step
     period = config.shared.period_ns
     m_cfg = config.sequencer.metrics
@@ -133,13 +134,17 @@ def _single_step_end(sig: Signals, config: AxisConfig, step: Tuple[int, float, f
     close_after = close_after_ns(m_cfg, config.shared)
     now = stamp + period
     last = int(sig.stamp_ns[-1])
+    # the samples the sequencer holds at each check: from before the step to the latest one
+    begin = int(np.searchsorted(sig.stamp_ns, stamp - close_after - period))
     while now <= last:
         final = now - close_after + period
         if final > stamp:
             window = StepWindow(ns_to_s(stamp), size, target, ns_to_s(final + 1))
-            m = analyze_steps(sig.t_s, sig.y_m, [window], m_cfg, noise)[0]
-            if math.isfinite(m.settling_time_s):
-                return settled_window_end_ns(stamp, m.settling_time_s, m_cfg, period, timeout)
+            end = int(np.searchsorted(sig.stamp_ns, now, side='right'))
+            t_ip = in_position_time_s(sig.t_s[begin:end], sig.y_m[begin:end], window, m_cfg,
+                                      noise)
+            if math.isfinite(t_ip):
+                return in_position_window_end_ns(stamp, t_ip, m_cfg, period, timeout)
         if now >= timeout:
             return timeout
         now += check_ns

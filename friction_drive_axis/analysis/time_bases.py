@@ -23,7 +23,13 @@ def segments(stamp_ns: np.ndarray) -> List[Tuple[int, int]]:
 
 
 class Signals:
-    """One time base of the recording: stamps, times and positions, duplicates dropped."""
+    """
+    One time base of the recording: stamps, times and positions, duplicates dropped.
+
+    ``x_true_m`` is the carriage's true position at the same stamps when the bag holds the
+    simulated backend's true state for this time base (nan where a sample is missing), else
+    None.
+    """
 
     def __init__(self, run: RecordedRun, begin: int, end: int) -> None:
         stamp = run.joint_states.stamp_ns[begin:end]
@@ -33,6 +39,7 @@ class Signals:
         self.t_s = ns_to_s(self.stamp_ns)
         self.y_m = y[keep]
         self.log_ns = run.joint_states.log_ns[begin:end][keep]
+        self.x_true_m = _true_position(run, self.stamp_ns, self.log_ns)
 
     def contains(self, t_ns: int) -> bool:
         """Return True when ``t_ns`` lies within this time base's samples."""
@@ -42,6 +49,25 @@ class Signals:
         """Return the mean position of the samples stamped begin..end (None: no sample)."""
         i, j = np.searchsorted(self.stamp_ns, [begin_ns, end_ns + 1])
         return float(np.mean(self.y_m[i:j])) if j > i else None
+
+
+def _true_position(run: RecordedRun, stamp_ns: np.ndarray, log_ns: np.ndarray
+                   ) -> Optional[np.ndarray]:
+    """Return the true position at each stamp of one time base (None: none recorded)."""
+    truth = run.true_state
+    if len(truth) == 0 or len(stamp_ns) == 0:
+        return None
+    for b, e in segments(truth.stamp_ns):  # the true state's own time bases
+        ts, tl = truth.stamp_ns[b:e], truth.log_ns[b:e]
+        # the same time base: its samples were received while this one's were
+        if not (ts[0] <= stamp_ns[-1] and ts[-1] >= stamp_ns[0]
+                and tl[0] <= log_ns[-1] and tl[-1] >= log_ns[0]):
+            continue
+        keep = np.concatenate(([True], np.diff(ts) > 0))
+        ts, xs = ts[keep], truth.values[b:e, 0][keep]
+        i = np.clip(np.searchsorted(ts, stamp_ns), 0, len(ts) - 1)
+        return np.where(ts[i] == stamp_ns, xs[i], np.nan)
+    return None
 
 
 def segment_of(signals: Sequence[Signals], t_ns: int, log_ns: int) -> Optional[int]:

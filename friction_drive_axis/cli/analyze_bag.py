@@ -16,7 +16,6 @@ chunk with a warning. Exit codes: 0 done, 2 unusable input (one sentence on stde
 """
 
 import argparse
-import math
 from pathlib import Path
 import sys
 import time
@@ -24,12 +23,14 @@ from typing import List, Optional
 import warnings
 
 from friction_drive_axis.analysis.recorded import load_run
-from friction_drive_axis.analysis.report import (format_summary, format_table, png_bytes,
-                                                 report_data, write_csv, write_html)
+from friction_drive_axis.analysis.report import (combined, format_configuration, format_summary,
+                                                 format_table, png_bytes, report_data,
+                                                 run_configuration, write_csv, write_html)
 from friction_drive_axis.analysis.steps import Analysis, analyze_run
 from friction_drive_axis.analysis.timing import loop_timing
 from friction_drive_axis.bag.reader import BagWarning
 from friction_drive_axis.cli.common import dump_json, EXIT_OK, fail
+from friction_drive_axis.core.steps.summary import format_comparison
 from friction_drive_axis.errors import AxisError
 
 PROG = 'analyze_bag'
@@ -125,6 +126,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     if args.json:
         print(dump_json(report_data(analysis, timing, compare)))
         return EXIT_OK
+    config_line = format_configuration(run_configuration(analysis.run.config))
+    if config_line:
+        print(config_line)
     print(format_table(analysis.steps))
     summary = format_summary(analysis)
     if summary:
@@ -132,11 +136,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     if compare is not None:
         print(f'--- {args.compare}')
         print(format_table(compare.steps))
-        data = report_data(analysis, timing, compare)['compare']
-        removed = data['delay_removed_fraction']
-        if math.isfinite(removed):
-            print(f'both bags: PID + IMC removes {removed * 100:.1f} % of the median delta-t '
-                  'of PID')
+        both = combined(analysis, compare).comparison()
+        if both is not None:
+            print('both bags: ' + format_comparison(both))
     for note in analysis.notes:
         print(f'note: {note}')
     return EXIT_OK

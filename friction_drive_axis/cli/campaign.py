@@ -7,11 +7,12 @@ campaign drives them through their services, as a user would with ``ros2 service
 ``reverse``, first with PID alone, then with PID + IMC (switched with the controller's
 ``~/set_imc``). Everything goes to ``<out>/<timestamp>/campaign.mcap``; then the bag is analyzed
 (the same code as ``analyze_bag``) into ``report.html``, the PNG figures and ``metrics.json``,
-and the terminal shows the delay the IMC removed per case.
+and the terminal shows per case the delay the IMC removed next to its price, the true jitter at
+rest of both controllers (the simulated backend publishes the carriage's true state and the
+recorder records it).
 """
 
 from dataclasses import dataclass
-import math
 from pathlib import Path
 import re
 import shutil
@@ -25,15 +26,17 @@ from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis.analysis.figures import figures
 from friction_drive_axis.analysis.recorded import load_run
 from friction_drive_axis.analysis.report import png_bytes, report_data, write_html
+from friction_drive_axis.analysis.step_table import fixed
 from friction_drive_axis.analysis.steps import Analysis, analyze_run
 from friction_drive_axis.analysis.timing import loop_timing
 from friction_drive_axis.cli.common import dump_json, EXIT_FAILURE, EXIT_OK, fail, load_config
 from friction_drive_axis.cli.launcher import bring_up, PROG
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import dump_params_file, with_overrides
-from friction_drive_axis.core.steps.metrics import summarize
 from friction_drive_axis.core.steps.plans import step_sizes
 from friction_drive_axis.core.steps.report import parse_step_event
+from friction_drive_axis.core.steps.summary import (compare_controllers, format_comparison,
+                                                    summarize)
 from friction_drive_axis.errors import AxisError
 from friction_drive_axis.interface import (CONTROLLER_NODE, DRIVER_NODE, RECORDER_NODE,
                                            SEQUENCER_NODE, STEP_EVENTS)
@@ -210,10 +213,13 @@ class CampaignJob:
 
 def case_table(analysis: Analysis, plan_runs: Dict[int, CampaignRun]) -> List[Dict[str, object]]:
     """
-    Return per case (size, pattern) the median Delta-t of PID and of PID + IMC.
+    Return per case (size, pattern) the IMC's gain and price: Delta-t and true jitter of both.
 
     :param analysis: the analyzed campaign bag.
     :param plan_runs: plan id -> the campaign run it was.
+    :returns: per case ``compare_controllers`` of the PID and PID + IMC steps (flagged when
+        fewer than three timed steps per controller are behind it), with ``size_m``,
+        ``pattern`` and the PID + IMC resolved fraction.
     """
     by_case: Dict[Tuple[float, str], Dict[str, List]] = {}
     for step in analysis.steps:
@@ -221,31 +227,41 @@ def case_table(analysis: Analysis, plan_runs: Dict[int, CampaignRun]) -> List[Di
         if run is None:
             continue
         by_case.setdefault((run.size_m, run.pattern), {}).setdefault(
-            run.controller, []).append(step.metrics)
+            run.controller, []).append(step)
     rows = []
     for (size, pattern), per in sorted(by_case.items()):
-        pid = summarize(per.get('pid', []))['median_delay_s']
-        imc = summarize(per.get('pid+imc', []))['median_delay_s']
-        rows.append({'size_m': size, 'pattern': pattern, 'pid_median_delay_s': pid,
-                     'imc_median_delay_s': imc, 'delay_removed_fraction': 1.0 - imc / pid
-                     if pid and math.isfinite(pid) else math.nan,
-                     'imc_resolved_fraction': summarize(per.get('pid+imc', []))[
-                         'resolved_fraction']})
+        pid, imc = (summarize([s.metrics for s in per.get(c, [])],
+                              [s.aborted for s in per.get(c, [])],
+                              [s.faulted for s in per.get(c, [])]) for c in CONTROLLERS)
+        row: Dict[str, object] = {'size_m': size, 'pattern': pattern}
+        row.update(compare_controllers(pid, imc))
+        row['imc_resolved_fraction'] = imc['resolved_fraction']
+        row['imc_steps_total'] = int(imc['steps'])
+        rows.append(row)
     return rows
 
 
-def format_cases(rows: Sequence[Dict[str, object]], overall: float) -> str:
-    """Render the per-case table in nm and ms."""
+def format_cases(rows: Sequence[Dict[str, object]], comparison: Optional[Dict[str, object]]
+                 ) -> str:
+    """Render the per-case table in nm and ms: the IMC's gain next to its price."""
     lines = [f'{"case":>16} | {"PID dt ms":>9} | {"PID+IMC dt ms":>13} | {"removed":>7} | '
-             'IMC resolved']
+             f'{"PID jit nm":>10} | {"IMC jit nm":>10} | IMC resolved']
+
+    def num(x: object, scale: float, width: int, digits: int) -> str:
+        return fixed(x, scale, width, digits) if isinstance(x, float) else f'{"-":>{width}}'
     for r in rows:
+        flag = ' FLAGGED' if r['flags'] else ''
         lines.append(f'{r["size_m"] * 1e9:>5.0f} nm {r["pattern"]:>7} | '
-                     f'{r["pid_median_delay_s"] * 1e3:>9.1f} | '
-                     f'{r["imc_median_delay_s"] * 1e3:>13.1f} | '
-                     f'{r["delay_removed_fraction"] * 100:>6.1f}% | '
-                     f'{r["imc_resolved_fraction"] * 100:>5.0f} %')
-    lines.append(f'IMC removes {overall * 100:.1f} % of the median pre-rolling delay of PID '
-                 '(all steps)')
+                     f'{num(r["pid_median_delay_s"], 1e3, 9, 1)} | '
+                     f'{num(r["imc_median_delay_s"], 1e3, 13, 1)} | '
+                     f'{num(r["delay_removed_fraction"], 100.0, 6, 1)}% | '
+                     f'{num(r["pid_true_jitter_rms_m"], 1e9, 10, 2)} | '
+                     f'{num(r["imc_true_jitter_rms_m"], 1e9, 10, 2)} | '
+                     f'{r["imc_resolved_fraction"] * 100:>5.0f} %{flag}')
+    lines.append('(dt: median delta-t of the timed steps; jit: median true jitter at rest of '
+                 'the carriage; FLAGGED: fewer than 3 timed steps per controller)')
+    if comparison is not None:
+        lines.append('all steps: ' + format_comparison(comparison))
     return '\n'.join(lines)
 
 
@@ -269,7 +285,7 @@ def write_report(run_dir: Path, plan_runs: Dict[int, CampaignRun],
     data['campaign'] = {'cases': rows, 'plans': plans}
     (run_dir / 'metrics.json').write_text(dump_json(data) + '\n', encoding='utf-8')
     if out is not None:
-        out.write(format_cases(rows, analysis.delay_removed_fraction()) + '\n')
+        out.write(format_cases(rows, analysis.comparison()) + '\n')
     return data
 
 

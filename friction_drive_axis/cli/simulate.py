@@ -5,12 +5,15 @@ Usage::
 
     simulate [--config FILE] [--controller pid|pid+imc] [--pattern staircase|reverse|updown]
              [--step 25e-9] [--steps 6] [--dwell 1.0] [--rate 2000] [--encoder 16nm|1nm]
-             [--friction on|off] [--seed 1] [--json] [--out FILE.npz|.csv]
+             [--friction on|off] [--seed 1] [--no-nominal] [--no-compare] [--json]
+             [--out FILE.npz|.csv]
 
 The run calls exactly what the ROS nodes call (the plant's tick and the controller's update,
 in the lockstep order), so a lockstep ROS run of the same file and seed reproduces ``--out``
 bit for bit. With friction on, the same controller also runs on the frictionless plant to
-give Delta-t per step.
+give Delta-t per step. Every metric is given on the measured position and, next to it, on the
+true carriage position (``T`` columns). With PID + IMC, PID alone runs the same plan too, so
+the summary shows the IMC's gain next to its price (Delta-t removed, true jitter at rest).
 """
 
 import argparse
@@ -24,8 +27,11 @@ from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.config.schema import to_flat
 from friction_drive_axis.core.control.tuning import TUNED_PID
-from friction_drive_axis.core.simulation.study import CONTROLLERS, run_case
+from friction_drive_axis.core.simulation.study import CaseResult, compare, CONTROLLERS, run_case
 from friction_drive_axis.core.steps.plans import make_plan, PATTERNS, step_sizes
+from friction_drive_axis.core.steps.resolution import (batch_count, critical_value,
+                                                       resolution_floor_m, steady_state_samples)
+from friction_drive_axis.core.steps.summary import format_comparison
 from friction_drive_axis.errors import AxisError
 
 PROG = 'simulate'
@@ -48,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, help='encoder-noise seed')
     p.add_argument('--no-nominal', action='store_true',
                    help='skip the frictionless run (no Delta-t)')
+    p.add_argument('--no-compare', action='store_true',
+                   help='with pid+imc, skip the run of PID alone (no gain and price line)')
     p.add_argument('--json', action='store_true', help='print JSON instead of a table')
     p.add_argument('--out', help='write the per-tick arrays to FILE.npz or FILE.csv')
     return p
@@ -78,17 +86,77 @@ def apply_arguments(config: AxisConfig, args: argparse.Namespace) -> AxisConfig:
 
 
 def config_summary(config: AxisConfig, controller: str) -> Dict[str, Any]:
-    """Return the few settings a reader of the output needs."""
+    """Return the settings a reader of the output needs: gains, IMC, encoder, rate, plan."""
     noise, resolution = config.shared.encoder.effective
+    pid, imc = config.controller.pid, config.controller.imc
     return {
         'controller': controller, 'rate_hz': config.shared.rate_hz,
         'clock_mode': config.shared.clock_mode, 'dac_bits': config.shared.dac_bits,
+        'encoder_preset': config.shared.encoder.preset,
         'encoder_noise_std_m': noise, 'encoder_resolution_m': resolution,
         'friction': config.driver.plant.friction.model, 'seed': config.driver.plant.seed,
-        'imc_cutoff_hz': config.controller.imc.cutoff_hz, 'imc_order': config.controller.imc.order,
+        'kp_n_per_m': pid.kp_n_per_m, 'ki_n_per_m_s': pid.ki_n_per_m_s,
+        'kd_n_s_per_m': pid.kd_n_s_per_m,
+        'imc_cutoff_hz': imc.cutoff_hz, 'imc_order': imc.order,
+        'imc_model_input': imc.model_input,
         'pattern': config.sequencer.pattern, 'step_size_m': config.sequencer.step_size_m,
         'steps': config.sequencer.steps, 'dwell_s': config.sequencer.dwell_s,
     }
+
+
+def format_config(c: Dict[str, Any]) -> str:
+    """Return the run's configuration as one line for people."""
+    return (f'{c["controller"]} at {c["rate_hz"]:g} Hz ({c["clock_mode"]}), Kp '
+            f'{c["kp_n_per_m"] * 1e-6:.3g} N/um, Ki {c["ki_n_per_m_s"] * 1e-6:.3g} N/(um s), '
+            f'Kd {c["kd_n_s_per_m"] * 1e-3:.3g} kN s/m, IMC order {c["imc_order"]} at '
+            f'{c["imc_cutoff_hz"]:g} Hz ({c["imc_model_input"]}), encoder {c["encoder_preset"]} '
+            f'(sigma {c["encoder_noise_std_m"] * 1e9:.3g} nm, counts '
+            f'{c["encoder_resolution_m"] * 1e9:g} nm), {c["dac_bits"]}-bit DAC, friction '
+            f'{c["friction"]}, seed {c["seed"]}')
+
+
+def resolution_floor(config: AxisConfig, case: CaseResult) -> Dict[str, float]:
+    """
+    Return the resolution floor of the plan: configured (encoder noise alone) and measured.
+
+    Both are the step the test detects half of the time between two steady-state windows of
+    the plan's dwell: ``configured_m`` on white encoder noise, ``measured_m`` with the median
+    standard error of the shifts this run measured (encoder noise and the carriage's jitter).
+    """
+    m = config.sequencer.metrics
+    n = steady_state_samples(config.sequencer.dwell_s, m.steady_state_fraction,
+                             config.shared.dt_s)
+    noise = config.shared.encoder.effective[0]
+    dt = config.shared.dt_s
+    b = batch_count(n, m.significance_batches, m.min_batch_samples(dt))
+    crit = critical_value(m.significance_alpha, b, b)
+    return {'configured_m': resolution_floor_m(noise, n, n, m.significance_alpha,
+                                               m.significance_batches,
+                                               m.min_batch_samples(dt)),
+            'measured_m': crit * case.summary['median_shift_se_m'], 'window_samples': float(n),
+            'alpha': m.significance_alpha}
+
+
+def format_summary(case: CaseResult) -> str:
+    """Return the summary of one controller's steps, with the counts behind every median."""
+    s = case.summary
+    n = int(s['steps'])
+
+    def ms(key: str) -> str:
+        v = s[f'median_{key}']
+        return f'{v * 1e3:.1f} ms' if v == v else 'n/a'
+
+    def nm(key: str) -> str:
+        v = s[f'median_{key}']
+        return f'{v * 1e9:.2f} nm' if v == v else 'n/a'
+    return (f'{case.controller}: {n} steps: {s["significant"]:.0f} significant, '
+            f'{s["accurate"]:.0f} accurate, {s["resolved"]:.0f} resolved; median dt '
+            f'{ms("delay_s")} ({s["n_delay_s"]:.0f} timed), true dt {ms("true_delay_s")} '
+            f'({s["n_true_delay_s"]:.0f}); settled {s["n_settling_time_s"]:.0f} of {n} (median '
+            f'{ms("settling_time_s")}), true {s["n_true_settling_time_s"]:.0f} of {n} '
+            f'({ms("true_settling_time_s")}); in position {s["in_position"]:.0f} of {n} '
+            f'({ms("in_position_s")}); true jitter at rest {nm("true_jitter_rms_m")}; ss RMS '
+            f'{nm("steady_state_error_rms_m")}')
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -106,22 +174,36 @@ def main(argv: Optional[List[str]] = None) -> int:
         wall = time.perf_counter()
         case = run_case(config, plan, args.controller, with_nominal=not args.no_nominal)
         wall = time.perf_counter() - wall
+        reference = None
+        if args.controller == 'pid+imc' and not args.no_compare:
+            reference = run_case(config, plan, 'pid', with_nominal=not args.no_nominal)
         if args.out:
             case.result.save(args.out)
     except (AxisError, OSError, ValueError) as err:
         return fail(PROG, str(err))
+    summary = config_summary(config, args.controller)
+    floor = resolution_floor(config, case)
+    comparison = compare(reference, case) if reference is not None else None
     if args.json:
-        print(dump_json({'config': config_summary(config, args.controller),
-                         'steps': [m.as_dict() for m in case.metrics],
-                         'summary': case.summary, 'wall_time_s': wall}))
-    else:
-        print(metrics_table(case.metrics, f'{"step":>4}',
-                            [f'{m.index + 1:>4}' for m in case.metrics]))
-        s = case.summary
-        print(f'median t50 {s["median_t50_s"] * 1e3:.1f} ms, median dt '
-              f'{s["median_delay_s"] * 1e3:.1f} ms, median ss RMS '
-              f'{s["median_steady_state_error_rms_m"] * 1e9:.2f} nm, resolved '
-              f'{s["resolved_fraction"] * 100:.0f} % ({wall:.2f} s wall)')
+        out: Dict[str, Any] = {'config': summary, 'steps': [m.as_dict() for m in case.metrics],
+                               'summary': case.summary, 'resolution_floor': floor,
+                               'wall_time_s': wall}
+        if reference is not None:
+            out['pid_summary'] = reference.summary
+            out['comparison'] = comparison
+        print(dump_json(out))
+        return EXIT_OK
+    print(format_config(summary))
+    print(metrics_table(case.metrics, f'{"step":>4}',
+                        [f'{m.index + 1:>4}' for m in case.metrics]))
+    print(format_summary(case))
+    if reference is not None:
+        print(format_summary(reference))
+        print(format_comparison(comparison))
+    print(f'resolution floor {floor["configured_m"] * 1e9:.2f} nm from the encoder noise '
+          f'alone, {floor["measured_m"] * 1e9:.2f} nm with the noise this run measured '
+          f'(one-sided alpha {floor["alpha"]:g}, steady-state windows of '
+          f'{floor["window_samples"]:.0f} samples; {wall:.2f} s wall)')
     return EXIT_OK
 
 

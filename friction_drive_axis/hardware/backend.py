@@ -8,19 +8,30 @@ talks to this interface only, so a backend is a drop-in.
 
 The tick contract (shared with the plant): :meth:`read` returns the feedback of the current
 tick; :meth:`write_command` holds a force for one period. Time is handed in (``now_s``,
-monotonic wall time) so the watchdog is testable without sleeping.
+monotonic wall time) so the watchdog is testable without sleeping. A backend that simulates its
+axis (``_knows_truth``) also hands the carriage's true state along with each sample, when the
+driver's ``publish_true_state`` asks for it.
 """
 
 from abc import ABC, abstractmethod
 from collections import Counter
 from dataclasses import dataclass
 import math
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 from friction_drive_axis.core.config.driver import DriverConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.actuator import ForceDac
 from friction_drive_axis.errors import BackendStateError
+
+
+@dataclass(frozen=True)
+class TrueState:
+    """A simulated carriage's true state at a sample (SI units, the encoder's frame)."""
+
+    position_m: float       # true position, zero offset applied (comparable with the encoder)
+    velocity_m_s: float     # true velocity
+    friction_n: float       # pre-rolling friction force
 
 
 @dataclass(frozen=True)
@@ -32,6 +43,7 @@ class Feedback:
     counts: int             # raw encoder counts
     tick: int               # sample index since open (lockstep: k)
     applied_force_n: float  # force applied over the period that ended at this sample
+    truth: Optional[TrueState] = None  # a simulated axis' true state (publish_true_state)
 
 
 class AxisBackend(ABC):
@@ -57,6 +69,9 @@ class AxisBackend(ABC):
         self._enabled = False
         self._last_command_s: Optional[float] = None
         self._previous: Optional[Feedback] = None
+        #: read() hands the true state along (a simulated axis with publish_true_state; set
+        #: by open())
+        self.publishes_truth = False
 
     # -- lifecycle -----------------------------------------------------------------------------
     @property
@@ -69,6 +84,7 @@ class AxisBackend(ABC):
         if not self._is_open:
             self._open()
             self._is_open = True
+            self.publishes_truth = self.driver.publish_true_state and self._knows_truth()
 
     def close(self) -> None:
         """Zero the output and disconnect (idempotent)."""
@@ -141,7 +157,11 @@ class AxisBackend(ABC):
             velocity = (position - prev.position_m) / ((tick - prev.tick) * self.shared.dt_s)
         else:
             velocity = prev.velocity_m_s if prev is not None else 0.0
-        fb = Feedback(position, velocity, counts, tick, applied)
+        truth = None
+        if self.publishes_truth:
+            x, v, f = self._truth()
+            truth = TrueState(x - self.zero_offset_m, v, f)
+        fb = Feedback(position, velocity, counts, tick, applied, truth)
         self._previous = fb
         return fb
 
@@ -228,3 +248,11 @@ class AxisBackend(ABC):
     def _diagnostics(self) -> Dict[str, str]:
         """Backend-specific key/values (CAN counters, ...)."""
         return {}
+
+    def _knows_truth(self) -> bool:
+        """Tell whether the backend simulates its axis (and :meth:`_truth` answers)."""
+        return False
+
+    def _truth(self) -> Tuple[float, float, float]:
+        """Return the simulated carriage's ``(position, velocity, friction force)`` now."""
+        raise NotImplementedError(f'{self.name} backend does not know the true state')

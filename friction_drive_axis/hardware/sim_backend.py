@@ -45,3 +45,10 @@ class SimBackend(AxisBackend):
 
     def _diagnostics(self):
         return {'sim_time_s': repr(self.plant.time_s)}
+
+    def _knows_truth(self) -> bool:
+        return True
+
+    def _truth(self):
+        p = self.plant
+        return p.position_m, p.velocity_m_s, p.friction_force_n

@@ -30,33 +30,47 @@ def set_stamp(stamp: Time, t_ns: int) -> Time:
 
 
 # -- setpoint -------------------------------------------------------------------------------------
-def setpoint(t_ns: int, target_m: float, joint_name: str = '') -> JointState:
+def setpoint(t_ns: int, target_m: float, joint_name: str = '', max_velocity_m_s: float = 0.0,
+             max_acceleration_m_s2: float = 0.0) -> JointState:
     """
     Return a set-point message: ``target_m`` takes effect at ``t_ns``.
 
     :param t_ns: effective time [ns] (lockstep: sim time from t = 0; realtime: the node clock).
     :param target_m: absolute target position [m].
     :param joint_name: joint the target is for (informative; the controller has one joint).
+    :param max_velocity_m_s: with ``max_acceleration_m_s2``, the profile of the move toward the
+        target (``velocity[0]`` and ``effort[0]`` of the message; JointState has no acceleration
+        field); both 0: a step (the fields are left empty).
     """
     msg = JointState()
     set_stamp(msg.header.stamp, t_ns)
     msg.name = [joint_name] if joint_name else []
     msg.position = [float(target_m)]
+    if max_velocity_m_s or max_acceleration_m_s2:
+        msg.velocity = [float(max_velocity_m_s)]
+        msg.effort = [float(max_acceleration_m_s2)]
     return msg
 
 
-def read_setpoint(msg: JointState) -> Tuple[int, float]:
+def read_setpoint(msg: JointState) -> Tuple[int, float, float, float]:
     """
-    Return ``(effective_ns, target_m)`` of a set-point.
+    Return ``(effective_ns, target_m, max_velocity_m_s, max_acceleration_m_s2)`` of a set-point.
 
-    :raises CommandRejectedError: no position or a non-finite target.
+    :raises CommandRejectedError: no position, a non-finite target, or move limits that are
+        not finite and >= 0.
     """
     if not msg.position:
         raise CommandRejectedError('setpoint without a position')
     target = msg.position[0]
     if not math.isfinite(target):
         raise CommandRejectedError(f'setpoint target must be finite, got {target!r}')
-    return stamp_to_ns(msg.header.stamp), target
+    v = msg.velocity[0] if len(msg.velocity) else 0.0
+    a = msg.effort[0] if len(msg.effort) else 0.0
+    for name, value in (('velocity', v), ('acceleration (effort)', a)):
+        if not (math.isfinite(value) and value >= 0.0):
+            raise CommandRejectedError(f'setpoint {name} limit must be finite and >= 0, got '
+                                       f'{value!r}')
+    return stamp_to_ns(msg.header.stamp), target, float(v), float(a)
 
 
 # -- /diagnostics ---------------------------------------------------------------------------------

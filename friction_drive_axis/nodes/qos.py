@@ -20,6 +20,8 @@ Why these choices (2 kHz servo loop, Fast DDS):
   late joiner learns whether the output is enabled at once.
 * ``controller_state`` (:data:`RECORD_QOS`): reliable keep-last 10000, like the loop topics, so a
   recorder with a deep queue gets every sample.
+* ``~/sim/true_state`` (:data:`TRUE_STATE_QOS`): the same, for the same reason: one sample per
+  tick that an analysis pairs with the joint_states sample of the same stamp.
 * ``/clock`` (:data:`CLOCK_QOS`): reliable keep-last 100 on the writer; it matches both the
   best-effort depth-1 readers of rclpy's and rclcpp's ``use_sim_time`` and a reliable recorder.
 * ``step_events`` (:data:`STEP_EVENTS_QOS`): reliable, transient-local, keep-last 1000: a late
@@ -45,6 +47,8 @@ def _reliable(depth: int, latched: bool = False, keep_all: bool = False) -> QoSP
 LOOP_QOS = _reliable(LOOP_DEPTH)
 #: controller_state: every sample, for recorders
 RECORD_QOS = LOOP_QOS
+#: ~/sim/true_state of a simulated backend: every sample, for recorders
+TRUE_STATE_QOS = LOOP_QOS
 #: setpoint: nothing lost, late joiners get the plan
 SETPOINT_QOS = _reliable(1, latched=True, keep_all=True)
 #: enabled: a latched state

@@ -24,6 +24,9 @@ class DriverConfig(Section):
                                    'recorder, a test) matched before tick 0', low=1, high=64)
     diagnostics_period_s: float = param(1.0, 'Period of /diagnostics', unit='s', low=0.05,
                                         high=60.0)
+    publish_true_state: bool = param(True, 'Simulated backends (sim, the simulated CAN I/O '
+                                     "module): publish the carriage's true state every tick on "
+                                     '~/sim/true_state (off: not published)')
     plant: PlantConfig = section(PlantConfig)
     can: CanConfig = section(CanConfig)
 

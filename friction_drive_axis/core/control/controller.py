@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Optional, Tuple
 
 from friction_drive_axis.core.config.controller import (check_controller, ControllerConfig,
-                                                        transport_delay_samples)
+                                                        ProfileConfig, transport_delay_samples)
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.control.imc import clamp, ImcCompensator, MEAN_TIME_S
 from friction_drive_axis.core.control.pid import Pid
@@ -69,6 +69,8 @@ class AxisController:
         self.imc = ImcCompensator(config.imc, 1.0 / self.dt_s, shared.mass_eq_kg,
                                   transport_delay_samples(shared, config.imc))
         self.profile = ReferenceProfile(config.profile, self.dt_s)
+        #: limits of the move in progress ((0, 0): the configured profile)
+        self.move_limits: Tuple[float, float] = (0.0, 0.0)
         self._kv = config.pid.velocity_feedforward_n_s_per_m
         self._ka = config.pid.acceleration_feedforward_kg
         self._engaged = False
@@ -108,12 +110,30 @@ class AxisController:
         self._kv = config.pid.velocity_feedforward_n_s_per_m
         self._ka = config.pid.acceleration_feedforward_kg
         self.imc.retune(config.imc, transport_delay_samples(self.shared, config.imc))
-        if config.profile != self.config.profile:
+        if config.profile != self.config.profile and self.move_limits == (0.0, 0.0):
             profile = ReferenceProfile(config.profile, self.dt_s)
             profile.reset(self.profile.position_m if not self.profile.is_step
                           else self.target_m)
             self.profile = profile
         self.config = config
+
+    def set_move_limits(self, max_velocity_m_s: float, max_acceleration_m_s2: float) -> None:
+        """
+        Approach the targets from the next update on within these limits (0, 0: configured).
+
+        A set-point may carry the profile of its move (``SetpointSchedule.current_limits``);
+        the reference continues from where it is, at rest. Nothing changes when the limits are
+        those in effect.
+        """
+        limits = (max_velocity_m_s, max_acceleration_m_s2)
+        if limits == self.move_limits:
+            return
+        config = self.config.profile if limits == (0.0, 0.0) else ProfileConfig(
+            max_velocity_m_s=max_velocity_m_s, max_acceleration_m_s2=max_acceleration_m_s2)
+        profile = ReferenceProfile(config, self.dt_s)
+        profile.reset(self.profile.position_m if not self.profile.is_step else self.target_m)
+        self.profile = profile
+        self.move_limits = limits
 
     def held_force_n(self) -> float:
         """Return the static force the loop holds: the slow mean of the applied force."""

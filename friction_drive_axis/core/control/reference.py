@@ -13,6 +13,26 @@ from typing import Tuple
 from friction_drive_axis.core.config.controller import ProfileConfig
 
 
+def profile_duration_s(distance_m: float, max_velocity_m_s: float,
+                       max_acceleration_m_s2: float) -> float:
+    """
+    Return how long a trapezoidal profile takes over ``distance_m`` (0 limits: none) [s].
+
+    ``d / v + v / a`` when the cruise speed is reached (``d >= v^2 / a``), ``2 sqrt(d / a)``
+    otherwise; 0 for a step (no limit).
+    """
+    d = abs(distance_m)
+    v = max_velocity_m_s or math.inf
+    a = max_acceleration_m_s2 or math.inf
+    if v == math.inf and a == math.inf:
+        return 0.0
+    if a == math.inf:
+        return d / v
+    if v == math.inf or d < v * v / a:
+        return 2.0 * math.sqrt(d / a)
+    return d / v + v / a
+
+
 class ReferenceProfile:
     """
     Discrete velocity/acceleration-limited reference toward a target.

@@ -24,8 +24,8 @@ import numpy as np
 
 #: per-tick signals of a :class:`SimulationResult`, in file column order
 SIGNALS = ('t_s', 'y_m', 'target_m', 'reference_m', 'command_n', 'applied_n', 'x_true_m',
-           'imc_a_pred_m_s2', 'imc_a_meas_m_s2', 'imc_error_filtered_m_s2', 'imc_estimate_n',
-           'imc_compensation_n', 'friction_n')
+           'v_true_m_s', 'imc_a_pred_m_s2', 'imc_a_meas_m_s2', 'imc_error_filtered_m_s2',
+           'imc_estimate_n', 'imc_compensation_n', 'friction_n')
 
 
 @dataclass
@@ -75,8 +75,8 @@ def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
     ticks = plan.end_ns // period_ns
     delayed = shared.clock_mode == 'realtime'
     cols = {name: [0.0] * ticks for name in SIGNALS}
-    (t_s, y_m, target_m, reference_m, command_n, applied_n, x_true_m, a_pred, a_meas, e_f,
-     est, comp, fric) = [cols[name] for name in SIGNALS]
+    (t_s, y_m, target_m, reference_m, command_n, applied_n, x_true_m, v_true_m_s, a_pred, a_meas,
+     e_f, est, comp, fric) = [cols[name] for name in SIGNALS]
     schedule = SetpointSchedule()
     for step in plan.steps:
         schedule.push(step.time_ns, step.target_m)
@@ -102,6 +102,7 @@ def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
         a_pred[k], a_meas[k], e_f[k] = imc.a_pred, imc.a_meas, imc.error_filtered
         est[k], comp[k] = imc.estimate_n, imc.compensation_n
         x_true_m[k] = plant.position_m
+        v_true_m_s[k] = plant.velocity_m_s
         fric[k] = plant.friction_force_n
         plant.apply(u)
     return SimulationResult(config, plan, {name: np.asarray(v) for name, v in cols.items()})

@@ -11,9 +11,9 @@ from typing import Dict, List
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.simulation.closed_loop import simulate, SimulationResult
-from friction_drive_axis.core.steps.metrics import (analyze_steps, StepMetrics, summarize,
-                                                    windows_from_steps)
+from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, windows_from_steps
 from friction_drive_axis.core.steps.plans import StepPlan
+from friction_drive_axis.core.steps.summary import compare_controllers, summarize
 
 CONTROLLERS = ('pid', 'pid+imc')
 
@@ -42,11 +42,11 @@ def frictionless(config: AxisConfig) -> AxisConfig:
 
 def plan_metrics(config: AxisConfig, plan: StepPlan, result: SimulationResult,
                  nominal: List[StepMetrics] = None) -> List[StepMetrics]:
-    """Compute the step metrics of a run of ``plan`` (on its measured position)."""
+    """Compute the step metrics of a run of ``plan``: measured position, and the true one."""
     windows = windows_from_steps([(s.time_s, s.size_m, s.target_m) for s in plan.steps],
                                  plan.duration_s)
     return analyze_steps(result.t_s, result.y_m, windows, config.sequencer.metrics,
-                         config.shared.encoder.effective[0], nominal)
+                         config.shared.encoder.effective[0], nominal, result.x_true_m)
 
 
 def run_case(config: AxisConfig, plan: StepPlan, controller: str,
@@ -67,6 +67,11 @@ def run_case(config: AxisConfig, plan: StepPlan, controller: str,
     return CaseResult(controller, result, metrics, summarize(metrics))
 
 
+def compare(pid: CaseResult, imc: CaseResult) -> Dict[str, object]:
+    """Return the IMC's gain and price (``core.steps.summary.compare_controllers``)."""
+    return compare_controllers(pid.summary, imc.summary)
+
+
 def delay_removed_fraction(pid: CaseResult, imc: CaseResult) -> float:
-    """Fraction of PID's median Delta-t that PID + IMC removes."""
-    return 1.0 - imc.summary['median_delay_s'] / pid.summary['median_delay_s']
+    """Fraction of PID's median Delta-t (significant steps) that PID + IMC removes."""
+    return compare(pid, imc)['delay_removed_fraction']

@@ -14,7 +14,10 @@ import math
 import typing
 from typing import List, Mapping, Optional, Sequence, Tuple
 
-from friction_drive_axis.core.steps.metrics import StepMetrics, StepWindow
+from friction_drive_axis.core.config.sequencer import MetricsConfig
+from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.steps.metrics import StepMetrics, StepWindow, TRUE_FIELDS
+from friction_drive_axis.core.steps.settling import BAND_TOO_WIDE
 from friction_drive_axis.interface import STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 
@@ -43,21 +46,21 @@ class StepReport:
         return 1 if self.size_m > 0 else -1
 
     @property
-    def settled(self) -> bool:
-        """Return whether the step settled inside its window."""
-        return math.isfinite(self.metrics.settling_time_s)
+    def in_position(self) -> bool:
+        """Return whether the step was in position inside its window."""
+        return math.isfinite(self.metrics.in_position_s)
 
     @property
-    def settle_stamp_ns(self) -> Optional[int]:
-        """Return the time the position entered the settling band for good (None: never)."""
-        if not self.settled:
+    def in_position_stamp_ns(self) -> Optional[int]:
+        """Return the time from which the position stayed in position (None: never)."""
+        if not self.in_position:
             return None
-        return self.command_stamp_ns + round(self.metrics.settling_time_s * NS_PER_S)
+        return self.command_stamp_ns + round(self.metrics.in_position_s * NS_PER_S)
 
     @property
     def ok(self) -> bool:
-        """Return whether the step settled, was resolved, and was neither cut nor timed out."""
-        return (self.settled and self.metrics.resolved and not self.timed_out
+        """Return whether the step was in position and resolved, neither cut nor timed out."""
+        return (self.in_position and self.metrics.resolved and not self.timed_out
                 and not self.aborted)
 
 
@@ -78,20 +81,22 @@ def step_event_values(report: StepReport) -> List[Tuple[str, str]]:
     Return the key/values of a step event.
 
     Keys: ``STEP_EVENT_KEYS``, then ``STEP_EVENT_WINDOW_KEYS``, then every
-    :class:`StepMetrics` field not already given. Floats are written with ``repr()`` (exact
-    round trip, ``nan`` for missing values), booleans as ``True``/``False``;
-    ``settle_stamp_ns`` is empty for a step that did not settle.
+    :class:`StepMetrics` field not already given but the ``true_*`` ones (the sequencer does
+    not know the true position). Floats are written with ``repr()`` (exact round trip, ``nan``
+    for missing values), booleans as ``True``/``False``; ``in_position_stamp_ns`` is empty for
+    a step that was never in position.
     """
     own = {'step_id': report.step_id, 'plan_id': report.plan_id, 'size_m': report.size_m,
            'direction': report.direction, 'target_m': report.target_m,
            'command_stamp_ns': report.command_stamp_ns,
-           'settle_stamp_ns': report.settle_stamp_ns, 'controller': report.controller,
+           'in_position_stamp_ns': report.in_position_stamp_ns,
+           'controller': report.controller,
            'kind': report.kind, 'window_end_ns': report.window_end_ns,
            'samples': report.samples, 'missing_samples': report.missing_samples,
            'timed_out': report.timed_out, 'aborted': report.aborted}
     out = [(key, _text(own[key])) for key in STEP_EVENT_KEYS + STEP_EVENT_WINDOW_KEYS]
     for f in fields(StepMetrics):
-        if f.name not in own:
+        if f.name not in own and f.name not in TRUE_FIELDS:
             out.append((f.name, _text(getattr(report.metrics, f.name))))
     return out
 
@@ -108,6 +113,8 @@ def parse_step_event(values: Mapping[str, str]) -> StepReport:
     """
     Read a step event's key/values back (the inverse of :func:`step_event_values`).
 
+    The ``true_*`` metrics are not in an event: they keep their defaults.
+
     :raises ValueError: a key is missing or a value does not parse.
     """
     def get(key: str, tp: type) -> object:
@@ -115,7 +122,7 @@ def parse_step_event(values: Mapping[str, str]) -> StepReport:
             raise ValueError(f'step event without {key!r}')
         return _parse(key, tp, values[key])
     metrics = StepMetrics(**{f.name: get(f.name, _METRIC_TYPES[f.name])
-                             for f in fields(StepMetrics)})
+                             for f in fields(StepMetrics) if f.name not in TRUE_FIELDS})
     return StepReport(get('step_id', int), get('plan_id', int), get('kind', str),
                       get('size_m', float), get('target_m', float),
                       get('command_stamp_ns', int), get('window_end_ns', int), metrics,
@@ -135,12 +142,34 @@ def windows_of(reports: Sequence[StepReport]) -> List[StepWindow]:
 
 
 # -- text for people -------------------------------------------------------------------------
+def in_position_text(config: MetricsConfig, shared: SharedConfig) -> str:
+    """
+    Return how a single step is judged in position, for the log at start.
+
+    E.g. ``in position: within 2.42 nm of the target for 10 ms (3 sigma_enc / sqrt(11), the
+    default of in_position_window_m = 0) and within the settling band max(10 % of the step,
+    2.42 nm)``.
+    """
+    noise = shared.encoder.effective[0]
+    window = config.in_position_m(noise, shared.dt_s)
+    floor = config.noise_floor_m(noise, shared.dt_s)
+    n = config.smoothing_samples(shared.dt_s)
+    how = ('set by in_position_window_m' if config.in_position_window_m else
+           f'3 sigma_enc / sqrt({n}) with sigma_enc = {format_length(noise)}, the default of '
+           'in_position_window_m = 0')
+    return (f'in position: within {format_length(window)} of the target for '
+            f'{config.in_position_dwell_s * 1e3:g} ms ({how}) and within the settling band '
+            f'max(10 % of the step, {format_length(floor)})')
+
+
 def format_length(x_m: float, signed: bool = False) -> str:
-    """Return a length for people: nm below 10 um, um below 10 mm, else mm."""
+    """Return a length for people: nm (2 decimals below 10 nm) below 10 um, um, else mm."""
     sign = '+' if signed else ''
     if not math.isfinite(x_m):
         return 'n/a'
     a = abs(x_m)
+    if a < 1e-8:
+        return f'{x_m * 1e9:{sign}.2f} nm'
     if a < 1e-5:
         return f'{x_m * 1e9:{sign}.1f} nm'
     if a < 1e-2:
@@ -153,19 +182,48 @@ def format_ms(t_s: float) -> str:
     return f'{t_s * 1e3:.1f} ms' if math.isfinite(t_s) else 'n/a'
 
 
+def _settled_text(m: StepMetrics) -> str:
+    if math.isfinite(m.settling_time_s):
+        return f'settled {format_ms(m.settling_time_s)} (last exit from +-' \
+            f'{format_length(m.settling_band_m)})'
+    if m.settling_note == BAND_TOO_WIDE:
+        return (f'settling not measurable (band +-{format_length(m.settling_band_m)} not '
+                'narrower than half the step)')
+    return f'not settled inside the window (band +-{format_length(m.settling_band_m)})'
+
+
+def _resolved_text(m: StepMetrics) -> str:
+    move = f'moved {format_length(m.shift_m, True)} +- {format_length(m.shift_se_m)}'
+    if m.resolved:
+        return f'resolved ({move})'
+    why = [w for w, bad in (('not significant', not m.significant),
+                            ('not accurate', not m.accurate)) if bad]
+    return f'NOT resolved: {" and ".join(why)} ({move})'
+
+
 def format_step_reply(report: StepReport) -> str:
     """
     Return the one-line result of a step.
 
-    E.g. ``+25.0 nm (target 25.0 nm): t90 31.2 ms, settled 38.5 ms, ss RMS 2.7 nm, resolved``.
+    E.g. ``+25.0 nm (target 25.0 nm): in position 49.5 ms, t90 44.5 ms, settled 130.0 ms
+    (last exit from +-2.5 nm), ss error -0.04 nm, ss RMS 3.3 nm, resolved (moved +25.0 nm +-
+    0.5 nm)``; a step never in position says ``not in position after 2 s (error 4.1 nm)``.
     """
     m = report.metrics
-    parts = [f't90 {format_ms(m.t90_s)}',
-             f'settled {format_ms(m.settling_time_s)}' if report.settled else 'not settled',
-             f'ss RMS {format_length(m.steady_state_error_rms_m)}',
-             'resolved' if m.resolved else 'NOT resolved']
+    window = (report.window_end_ns - report.command_stamp_ns) / NS_PER_S
+    if report.in_position:
+        place = f'in position {format_ms(m.in_position_s)}'
+        if not m.in_position_window_m < 0.5 * abs(report.size_m):
+            place += (f' (window +-{format_length(m.in_position_window_m)} not narrower than '
+                      'half the step)')
+    else:
+        place = (f'not in position after {window:g} s (error '
+                 f'{format_length(m.steady_state_error_mean_m, True)}, window '
+                 f'+-{format_length(m.in_position_window_m)})')
+    parts = [place, f't90 {format_ms(m.t90_s)}', _settled_text(m),
+             f'ss error {format_length(m.steady_state_error_mean_m, True)}',
+             f'ss RMS {format_length(m.steady_state_error_rms_m)}', _resolved_text(m)]
     if report.timed_out:
-        window = (report.window_end_ns - report.command_stamp_ns) / NS_PER_S
         parts.append(f'timed out after {window:g} s')
     if report.aborted:
         parts.append('aborted')

@@ -43,7 +43,7 @@ replaces the current period's command instead of starting a new one).
 """
 
 import time
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import can
 
@@ -113,6 +113,15 @@ class CanBackend(AxisBackend):
         self._expected: Optional[int] = None    # lockstep: tick of the sample to wait for
         self._timeouts = 0                      # consecutive stale reads (lockstep timeouts)
         self._resync = False
+
+    def _knows_truth(self) -> bool:
+        return self.device is not None
+
+    def _truth(self) -> Tuple[float, float, float]:
+        # lockstep: the plant has just advanced to the sample read (the module waits for the
+        # next command); free-running: its latest state, which may be a period ahead
+        plant = self.device.plant
+        return plant.position_m, plant.velocity_m_s, plant.friction_force_n
 
     @property
     def device_time_s(self) -> Optional[float]:

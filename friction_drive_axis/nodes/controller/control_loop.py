@@ -104,9 +104,13 @@ class ControlLoop:
             return
         self._compute(stamp_ns, y, acted_n)
 
-    def on_setpoint(self, stamp_ns: int, target_m: float) -> bool:
+    def on_setpoint(self, stamp_ns: int, target_m: float, max_velocity_m_s: float = 0.0,
+                    max_acceleration_m_s2: float = 0.0) -> bool:
         """
         Queue a target effective at ``stamp_ns``; False (and counted) when it is late.
+
+        Move limits (velocity, acceleration) other than 0 make the reference approach the
+        target on that profile (a ``~/move_to`` of the sequencer); 0, 0: a step.
 
         A set-point stamped before the first sample this controller computed is history (what
         a transient-local publisher hands a restarted controller): dropped and counted.
@@ -114,7 +118,7 @@ class ControlLoop:
         if self.first_stamp_ns is not None and stamp_ns < self.first_stamp_ns:
             self.counters['history_dropped'] += 1
             return True
-        on_time = self.schedule.push(stamp_ns, target_m)
+        on_time = self.schedule.push(stamp_ns, target_m, max_velocity_m_s, max_acceleration_m_s2)
         self.counters['setpoints'] += 1
         if not on_time:
             self.counters['late_setpoints'] += 1
@@ -195,6 +199,7 @@ class ControlLoop:
             self.counters['enable_resets'] += 1
         target = self.schedule.advance(stamp_ns)
         if enabled:
+            ctrl.set_move_limits(*self.schedule.current_limits)
             force = ctrl.update(y, ctrl.target_m if target is None else target, acted_n)
             if ctrl.pid.saturated:
                 self.counters['saturated'] += 1

@@ -107,7 +107,7 @@ class AxisControllerNode(Node):
 
     def _on_setpoint(self, msg: JointState) -> None:
         try:
-            stamp_ns, target = messages.read_setpoint(msg)
+            stamp_ns, target, max_v, max_a = messages.read_setpoint(msg)
         except AxisError as err:
             self.loop.counters['rejected_setpoints'] += 1
             self.get_logger().warning(f'set-point rejected: {err}')
@@ -118,7 +118,7 @@ class AxisControllerNode(Node):
             self.get_logger().warning(f'set-point rejected: target {target!r} m outside the '
                                       f'travel limits [{lo!r}, {hi!r}] m')
             return
-        if not self.loop.on_setpoint(stamp_ns, target):
+        if not self.loop.on_setpoint(stamp_ns, target, max_v, max_a):
             self.get_logger().warning(
                 f'late set-point: effective {stamp_ns} ns, already computed '
                 f'{self.loop.schedule.now_ns} ns'

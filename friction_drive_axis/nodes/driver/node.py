@@ -6,7 +6,8 @@ and the backend from ``hardware.make_backend`` (``sim`` or ``can``: this file do
 between them). Topics, services and clock modes are documented in the README; in short:
 
 * publishes ``joint_states`` (one per tick), ``enabled`` (latched, on every change), ``/clock``
-  (lockstep: t_k of the tick just published) and ``/diagnostics``;
+  (lockstep: t_k of the tick just published), ``/diagnostics`` and, for a simulated backend with
+  ``publish_true_state``, ``~/sim/true_state`` (the carriage's true state, one per tick);
 * subscribes ``joint_command`` (effort = force [N], stamp = the state it answers);
 * services ``~/enable`` (SetBool), ``~/estop``, ``~/reset_fault``, ``~/set_zero`` (Trigger);
   every refusal is a clean response with ``success = False`` and the reason.
@@ -14,7 +15,8 @@ between them). Topics, services and clock modes are documented in the README; in
 In lockstep the first tick waits until the loop partners are matched - the controller's
 joint_command publisher, a subscriber of ``enabled``, ``start_subscribers`` joint_states
 subscribers (the controller, plus a recorder or a test that must see t = 0) and every discovered
-joint_states subscriber - and the match has been stable for :data:`DISCOVERY_SETTLE_S`. Sim time
+joint_states (and ``~/sim/true_state``) subscriber - and the match has been stable for
+:data:`DISCOVERY_SETTLE_S`. Sim time
 does not run before tick 0, so waiting costs nothing. (Discovery between a new process and one
 that started earlier can take one Fast DDS announcement period, ~3 s: without
 ``start_subscribers`` an earlier reader could miss the first ticks.)
@@ -33,12 +35,13 @@ from friction_drive_axis.errors import AxisError
 from friction_drive_axis.hardware.backend import Feedback
 from friction_drive_axis.hardware.registry import make_backend
 from friction_drive_axis.interface import (CLOCK, DIAGNOSTICS, DRIVER_NODE, ENABLED, JOINT_COMMAND,
-                                           JOINT_STATES)
+                                           JOINT_STATES, SIM_TRUE_STATE)
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
 from friction_drive_axis.nodes.parameters import NodeConfig
-from friction_drive_axis.nodes.qos import CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS
+from friction_drive_axis.nodes.qos import (CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS,
+                                           TRUE_STATE_QOS)
 from friction_drive_axis.nodes.spin import spin_node
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -95,6 +98,8 @@ class AxisDriverNode(ClosingNode):
         self._clock_pub = (self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
                            if self.lockstep else None)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self._truth_pub = (self.create_publisher(JointState, SIM_TRUE_STATE, TRUE_STATE_QOS)
+                           if self.backend.publishes_truth else None)
         # subscriptions
         self._command_sub = self.create_subscription(JointState, JOINT_COMMAND,
                                                      self._on_command, LOOP_QOS, raw=True)
@@ -112,6 +117,7 @@ class AxisDriverNode(ClosingNode):
         self.get_logger().info(
             f'{self.backend.name} backend, {shared.clock_mode} at {shared.rate_hz:g} Hz, '
             f'watchdog {config.watchdog_timeout_s:g} s'
+            + (f', true state on {self._truth_pub.topic_name}' if self._truth_pub else '')
             + (', waiting for the controller' if self.lockstep else ''))
         if not self.lockstep:
             self._start()
@@ -124,6 +130,10 @@ class AxisDriverNode(ClosingNode):
         # serialised by the fast codec: rclpy's generic serialiser costs ~10x more per tick
         self._state_pub.publish(self._state_codec.encode(
             t_ns, (fb.position_m,), (fb.velocity_m_s,), (fb.applied_force_n,)))
+        truth = fb.truth
+        if truth is not None:
+            self._truth_pub.publish(self._state_codec.encode(
+                t_ns, (truth.position_m,), (truth.velocity_m_s,), (truth.friction_n,)))
         if self._clock_listeners:  # /clock only when someone listens (checked every 10 ms)
             self._clock_pub.publish(cdr.encode_clock(t_ns))
 
@@ -145,10 +155,13 @@ class AxisDriverNode(ClosingNode):
     # -- start-up ------------------------------------------------------------------------------
     def _partners_matched(self) -> bool:
         states = self._state_pub.get_subscription_count()
+        truth = self._truth_pub
         return (self._command_sub.get_publisher_count() >= 1
                 and states >= self._start_subscribers
                 and self._enabled_pub.get_subscription_count() >= 1
-                and states >= self.count_subscribers(JOINT_STATES))
+                and states >= self.count_subscribers(JOINT_STATES)
+                and (truth is None or truth.get_subscription_count()
+                     >= self.count_subscribers(truth.topic_name)))
 
     def _start(self) -> None:
         now = time.monotonic()

@@ -23,10 +23,11 @@ from friction_drive_axis.bag.run_config import (CONFIG_RECORD, config_record,
                                                 params_file_record)
 from friction_drive_axis.core.config.recorder import RecorderConfig
 from friction_drive_axis.errors import ConfigurationError
-from friction_drive_axis.interface import CONTROLLER_STATE, JOINT_COMMAND, JOINT_STATES
+from friction_drive_axis.interface import (CONTROLLER_STATE, JOINT_COMMAND, JOINT_STATES,
+                                           SIM_TRUE_STATE_IN_NAMESPACE)
 
 #: topics whose stamps advance by one servo period per message
-PER_TICK_TOPICS = (JOINT_STATES, JOINT_COMMAND, CONTROLLER_STATE)
+PER_TICK_TOPICS = (JOINT_STATES, JOINT_COMMAND, CONTROLLER_STATE, SIM_TRUE_STATE_IN_NAMESPACE)
 
 
 def offered_profile(qos: Any) -> QosProfile:

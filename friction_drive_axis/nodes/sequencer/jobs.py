@@ -25,6 +25,8 @@ class SetpointCommand:
     time_ns: int
     target_m: float
     step_id: int  #: the step it starts, -1 for a cancellation (holds the previous target)
+    max_velocity_m_s: float = 0.0      #: with the next: the move's profile (0, 0: a step)
+    max_acceleration_m_s2: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,8 @@ class JobStep:
     target_m: float
     time_ns: int
     published: bool = False
+    max_velocity_m_s: float = 0.0      #: with the next: the move's profile (0, 0: a step)
+    max_acceleration_m_s2: float = 0.0
 
 
 @dataclass
@@ -79,6 +83,7 @@ class Job:
     timed_out: bool = False
     next_check_ns: int = 0
     reports: List[StepReport] = field(default_factory=list)
+    profile_ns: int = 0       # a profiled move: how long its profile runs (adds to the timeout)
 
     def window_end(self, k: int) -> Optional[int]:
         """Return the window end of step ``k`` (None: a single step not settled yet)."""
@@ -117,7 +122,8 @@ class Job:
                     later.time_ns += shift
                 retimed += 1
             step.published = True
-            out.append(SetpointCommand(step.time_ns, step.target_m, step.step_id))
+            out.append(SetpointCommand(step.time_ns, step.target_m, step.step_id,
+                                       step.max_velocity_m_s, step.max_acceleration_m_s2))
         return out, retimed
 
     def next_action_ns(self, lead_ns: int, close_after_ns: int, period_ns: int) -> int:
@@ -135,17 +141,20 @@ class Job:
         """
         Return the success and the one-line result of a job whose steps were all measured.
 
-        A single step succeeds when it settled and did not time out, a plan when every step was
-        resolved.
+        A single step succeeds when it was in position (without timing out) and resolved, a
+        plan when every step was resolved.
         """
         reports = self.reports
         if self.kind != 'run':
-            return reports[0].settled and not reports[0].timed_out, format_step_reply(
-                reports[0])
+            report = reports[0]
+            return report.ok, format_step_reply(report)
         resolved = sum(r.metrics.resolved for r in reports)
-        settled = sum(r.settled for r in reports)
+        significant = sum(r.metrics.significant for r in reports)
+        accurate = sum(r.metrics.accurate for r in reports)
+        settled = sum(math.isfinite(r.metrics.settling_time_s) for r in reports)
         t90 = [r.metrics.t90_s for r in reports if math.isfinite(r.metrics.t90_s)]
         median = format_ms(float(np.median(t90))) if t90 else 'n/a'
         return resolved == len(reports), (
-            f'plan {self.plan_id} done: {len(reports)} steps, {resolved} resolved, '
-            f'{settled} settled, median t90 {median}')
+            f'plan {self.plan_id} done: {len(reports)} steps, {resolved} resolved '
+            f'({significant} significant, {accurate} accurate), {settled} settled, median t90 '
+            f'{median}')

@@ -1,5 +1,5 @@
 """
-The step sequencer's step meter: when a single step settled, and every step's metrics.
+The step sequencer's step meter: when a single step is in position, and every step's metrics.
 
 The window rules are :mod:`friction_drive_axis.core.steps.windows` (shared with the analysis of a
 recording, which replays them); the metrics are :func:`core.steps.metrics.analyze_steps` on the
@@ -12,10 +12,11 @@ from typing import List
 
 from friction_drive_axis.core.config.sequencer import SequencerConfig
 from friction_drive_axis.core.config.shared import SharedConfig
-from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, StepWindow
+from friction_drive_axis.core.steps.metrics import (analyze_steps, in_position_time_s,
+                                                    StepMetrics, StepWindow)
 from friction_drive_axis.core.steps.report import StepReport
-from friction_drive_axis.core.steps.windows import (close_after_ns, SETTLE_CHECK_S,
-                                                    settled_window_end_ns)
+from friction_drive_axis.core.steps.windows import (close_after_ns, in_position_window_end_ns,
+                                                    SETTLE_CHECK_S)
 from friction_drive_axis.nodes.sequencer.jobs import Job
 from friction_drive_axis.nodes.sequencer.samples import SampleBuffer
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
@@ -38,25 +39,30 @@ class StepMeter:
         self.metrics_config = config.metrics
         #: how long after a window end its metrics are final (half the transient smoothing)
         self.close_after_ns = close_after_ns(config.metrics, shared)
-        self.baseline_ns = round(config.metrics.baseline_s * NS_PER_S)
+        #: how far before a plan's first step its metrics reach back (baseline, before window)
+        self.history_ns = round(config.metrics.history_s * NS_PER_S)
         self.noise_std_m = shared.encoder.effective[0]
         #: longest single-step window (``settle_timeout_s`` rounded up to a tick)
         self.timeout_ns = math.ceil(round(config.settle_timeout_s * NS_PER_S) / period) * period
 
-    def check_settled(self, job: Job, now: int) -> None:
-        """Set the window end of a single step once it settled or timed out (checks throttled)."""
+    def check_in_position(self, job: Job, now: int) -> None:
+        """Set the window end of a single step once in position or timed out (throttled)."""
         step = job.steps[0]
         if job.end_ns is not None or now < job.next_check_ns or now <= step.time_ns:
             return
         job.next_check_ns = now + round(SETTLE_CHECK_S * NS_PER_S)
-        timeout = step.time_ns + self.timeout_ns
+        timeout = step.time_ns + job.profile_ns + self.timeout_ns
         final = now - self.close_after_ns + self.period_ns  # last sample with final smoothing
         if final > step.time_ns:
-            m = self.metrics(job, 0, final + 1)
-            c = self.metrics_config
-            if math.isfinite(m.settling_time_s):
-                job.end_ns = settled_window_end_ns(step.time_ns, m.settling_time_s, c,
-                                                   self.period_ns, timeout)
+            since = step.time_ns - self.close_after_ns - self.period_ns
+            t_ns, y = self.samples.view(since)
+            window = StepWindow(ns_to_s(step.time_ns), step.size_m, step.target_m,
+                                ns_to_s(final + 1))
+            t_ip = in_position_time_s(ns_to_s(t_ns), y, window, self.metrics_config,
+                                      self.noise_std_m)
+            if math.isfinite(t_ip):
+                job.end_ns = in_position_window_end_ns(step.time_ns, t_ip, self.metrics_config,
+                                                       self.period_ns, timeout)
                 return
         if now >= timeout:
             job.end_ns = timeout
@@ -65,7 +71,7 @@ class StepMeter:
     def metrics(self, job: Job, k: int, end_ns: int) -> StepMetrics:
         """Return the metrics of step ``k`` with its window ending at ``end_ns``."""
         first = job.steps[max(k - 1, 0)]
-        since = first.time_ns - self.baseline_ns - self.close_after_ns - self.period_ns
+        since = first.time_ns - self.history_ns - self.close_after_ns - self.period_ns
         t_ns, y = self.samples.view(since)
         metrics = analyze_steps(ns_to_s(t_ns), y, _windows(job, k, end_ns),
                                 self.metrics_config, self.noise_std_m)[-1]

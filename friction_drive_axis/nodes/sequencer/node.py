@@ -36,7 +36,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
 from friction_drive_axis.core.config.sequencer import SequencerConfig
 from friction_drive_axis.core.config.shared import SharedConfig
-from friction_drive_axis.core.steps.report import format_step_reply, step_event_values, StepReport
+from friction_drive_axis.core.steps.report import (format_step_reply, in_position_text,
+                                                   step_event_values, StepReport)
 from friction_drive_axis.errors import AxisError, CommandRejectedError
 from friction_drive_axis.interface import (CONTROLLER_NODE, DIAGNOSTICS, ENABLED, JOINT_STATES,
                                            PARAMETER_EVENTS, SEQUENCER_NODE, SETPOINT, STEP_EVENTS)
@@ -134,7 +135,8 @@ class StepSequencerNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME), callback_group=group)
         self.get_logger().info(
             f'ready: {shared.clock_mode} at {shared.rate_hz:g} Hz, lead '
-            f'{self.core.lead_ns / 1e6:g} ms, controller {self._controller}')
+            f'{self.core.lead_ns / 1e6:g} ms, controller {self._controller}; '
+            + in_position_text(self.params.section.metrics, shared))
 
     # -- samples (companion node, EventsExecutor thread) -----------------------------------
     def _on_state(self, data: bytes) -> None:
@@ -161,8 +163,9 @@ class StepSequencerNode(Node):
     def _dispatch(self, actions: List[Action]) -> None:
         for action in actions:
             if isinstance(action, SetpointCommand):
-                self._setpoint_pub.publish(messages.setpoint(action.time_ns, action.target_m,
-                                                             self._joint_name))
+                self._setpoint_pub.publish(messages.setpoint(
+                    action.time_ns, action.target_m, self._joint_name, action.max_velocity_m_s,
+                    action.max_acceleration_m_s2))
             elif isinstance(action, StepReport):
                 self._publish_event(action)
             elif isinstance(action, JobFinished):

@@ -23,6 +23,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from friction_drive_axis.core.config.sequencer import SequencerConfig
 from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.control.reference import profile_duration_s
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from friction_drive_axis.core.steps.report import format_length
 from friction_drive_axis.core.steps.windows import HOLD_MEAN_S, lead_ns
@@ -36,7 +37,7 @@ from friction_drive_axis.timebase import NS_PER_S
 __all__ = ['Action', 'IDLE_KEEP_S', 'JobFinished', 'JobStarted', 'SetpointCommand',
            'StepSequencer']
 
-#: samples kept while no job runs (baseline and hold position of the next job)
+#: samples kept while no job runs (at least: the next job's before window and hold position)
 IDLE_KEEP_S = 0.25
 
 
@@ -171,7 +172,11 @@ class StepSequencer:
 
     def start_move(self, target_m: float) -> Tuple[JobStarted, List[Action]]:
         """
-        Move to the absolute ``target_m`` as one step.
+        Move to the absolute ``target_m``: a step, or on the move profile when it is far.
+
+        A move of at least ``move_profile_min_m`` (when > 0) approaches the target within
+        ``move_max_velocity_m_s`` and ``move_max_acceleration_m_s2`` (the set-point carries the
+        limits to the controller); its in-position timeout starts when the profile ends.
 
         :raises CommandRejectedError: busy, no samples yet, a non-finite target, one outside
             the travel limits, or one equal to the current set-point.
@@ -186,7 +191,11 @@ class StepSequencer:
         size = target_m - start
         if size == 0.0:
             raise CommandRejectedError(f'already at the target {target_m!r} m')
-        return self._start_single('move', start, size, float(target_m), now)
+        c = self.config
+        limits = (0.0, 0.0)
+        if c.move_profile_min_m > 0.0 and abs(size) >= c.move_profile_min_m:
+            limits = (c.move_max_velocity_m_s, c.move_max_acceleration_m_s2)
+        return self._start_single('move', start, size, float(target_m), now, limits)
 
     def set_output_enabled(self, enabled: bool) -> List[Action]:
         """
@@ -286,12 +295,20 @@ class StepSequencer:
                  for k, (size, target, time_ns) in enumerate(steps)]
         return Job(self._next_plan_id, kind, start, items, dwell_ns)
 
-    def _start_single(self, kind: str, start: float, size: float, target: float, now: int
+    def _start_single(self, kind: str, start: float, size: float, target: float, now: int,
+                      limits: Tuple[float, float] = (0.0, 0.0)
                       ) -> Tuple[JobStarted, List[Action]]:
         job = self._new_job(kind, start, [(size, target, now + self.lead_ns)], None)
-        duration = (self.lead_ns + self.meter.timeout_ns) / NS_PER_S
         message = (f'accepted: {kind} of {format_length(size, True)} to '
                    f'{format_length(target)}, plan {job.plan_id}')
+        if limits != (0.0, 0.0):
+            step = job.steps[0]
+            step.max_velocity_m_s, step.max_acceleration_m_s2 = limits
+            seconds = profile_duration_s(size, *limits)
+            job.profile_ns = math.ceil(seconds * NS_PER_S / self.period_ns) * self.period_ns
+            message += (f' on the move profile ({limits[0]:g} m/s, {limits[1]:g} m/s^2, '
+                        f'{seconds:.2f} s)')
+        duration = (self.lead_ns + job.profile_ns + self.meter.timeout_ns) / NS_PER_S
         return self._started(job, duration, message)
 
     def _started(self, job: Job, duration: float, message: str
@@ -315,7 +332,7 @@ class StepSequencer:
     def _close_windows(self, job: Job, now: int) -> List[Action]:
         out: List[Action] = []
         if job.dwell_ns is None:
-            self.meter.check_settled(job, now)
+            self.meter.check_in_position(job, now)
         while job.current < len(job.steps):
             k = job.current
             end = job.window_end(k)
@@ -346,9 +363,10 @@ class StepSequencer:
         self._trim_countdown = 1000
         now = self.samples.last_ns
         job = self._job
+        history = self.meter.history_ns
         if job is None:
-            keep = now - round(IDLE_KEEP_S * NS_PER_S)
+            keep = now - max(round(IDLE_KEEP_S * NS_PER_S), history + self.lead_ns)
         else:
             first = job.steps[max(job.current - 1, 0)]
-            keep = first.time_ns - 2 * self.meter.baseline_ns - self.close_after_ns
+            keep = first.time_ns - 2 * history - self.close_after_ns
         self.samples.discard_before(keep)
