@@ -9,7 +9,7 @@
     rate_hz: 2000.0             # servo rate; the period must be shorter than tau_sys = 1.89 ms
     clock_mode: lockstep        # lockstep (exact, sim time on /clock) | realtime (wall clock)
     joint_name: axis
-    dac_bits: 16                # 12 bit limit-cycles PID + IMC at several nm; use >= 14
+    dac_bits: 16                # 12 and 14 bit: PID + IMC limit-cycles at rest (design_report)
     current_max_a: 3.0
     force_constant_n_per_a: 10.0   # Km / r: the force command is turned into current with it
     mass_eq_kg: 10.2            # M + J / r^2: the IMC's model mass

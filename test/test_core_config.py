@@ -9,7 +9,7 @@ from friction_drive_axis.core.config.driver import check_driver, DriverConfig
 from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
                                                          node_parameters, parse_params,
                                                          with_overrides)
-from friction_drive_axis.core.config.plant import LoadConfig, PlantConfig
+from friction_drive_axis.core.config.plant import FrictionConfig, LoadConfig, PlantConfig
 from friction_drive_axis.core.config.schema import from_flat, leaves, to_flat
 from friction_drive_axis.core.config.sequencer import MetricsConfig, SequencerConfig
 from friction_drive_axis.core.config.shared import EncoderConfig, SharedConfig
@@ -157,3 +157,16 @@ def test_node_parameters_are_shared_plus_own():
     params = node_parameters(AxisConfig(), 'axis_controller')
     assert params['rate_hz'] == 2000.0 and params['pid.kp_n_per_m'] == 2.36e5
     assert 'plant.seed' not in params
+
+
+def test_substep_beyond_what_the_friction_coupling_integrates_is_refused():
+    """The bound: the coupling's numerical damping (w h)^3 / 16 <= 20 % of the physical one."""
+    plant = PlantConfig()
+    assert plant.substep_bound_s == pytest.approx(273e-6, rel=0.01)
+    assert plant.substep_max_s < plant.substep_bound_s  # the default passes
+    w, zeta = plant.pre_rolling_rad_s, plant.pre_rolling_damping_ratio
+    assert (w * plant.substep_bound_s) ** 3 / 16 == pytest.approx(0.2 * zeta)
+    with pytest.raises(ConfigurationError, match=r'substep_max_s = 0.001 .*<= 0.000273 s'):
+        PlantConfig(substep_max_s=1e-3)
+    # without pre-rolling friction there is nothing to couple
+    PlantConfig(substep_max_s=1e-3, friction=FrictionConfig(model='none'))

@@ -76,3 +76,29 @@ def test_dac_increment_row_is_one_code_of_the_bipolar_dac():
     # eq. (9) through eq. (1): that increment on K_min deflects by the error budget
     assert increment / rows['minimum stiffness'].value == pytest.approx(
         config.design.error_budget_m, rel=1e-12)
+
+
+@pytest.mark.parametrize('bits', [12, 14, 16])
+def test_eq9_against_sigma0_matches_the_simulator(bits):
+    """
+    Eq. (9) against the stiffness at rest (sigma0) predicts what ``simulate`` shows.
+
+    PID + IMC with a noise-free encoder, 2-3 s after a 25 nm step: a true peak-to-peak above
+    2 nm is a DAC limit cycle (12 and 14 bits), below it none (16 bits). Against K_T alone
+    eq. (9) passes at every one of these widths.
+    """
+    from friction_drive_axis.core.config.params_file import with_overrides
+    from friction_drive_axis.core.simulation.closed_loop import simulate
+    from friction_drive_axis.core.steps.plans import make_plan
+    config = with_overrides(AxisConfig(), {
+        'shared.dac_bits': bits, 'shared.encoder.preset': 'custom',
+        'shared.encoder.noise_std_m': 0.0, 'shared.encoder.resolution_m': 1e-12})
+    rows = {r.name: r for r in design.design_report(config)}
+    assert 'meets' in rows['minimum stiffness'].note  # K_T is no limit here
+    expected = design.dac_limit_cycle_expected(config)
+    assert ('FAILS' in rows['minimum stiffness vs sigma0 at rest'].note) == expected
+    run = simulate(config, make_plan([25e-9], 3.0, start_s=0.2))
+    at_rest = (run.t_s > 2.2) & (run.t_s <= 3.2)
+    peak_to_peak = np.ptp(run.x_true_m[at_rest])
+    assert (peak_to_peak > design.LIMIT_CYCLE_PP_M) == expected, peak_to_peak
+    assert expected == (bits < 16)

@@ -5,6 +5,13 @@ Symbols follow the paper: E Young's modulus, eta (nu) Poisson's ratio, mu_g fric
 a contact radius, P_z normal preload and P_x tangential force per contact, Phi the geometry factor
 of Mindlin's formula. Everything is SI.
 
+Eq. (9) is checked twice: against the contact stiffness K_T, as the paper does, and against the
+stiffness that holds the carriage *at rest*, the pre-rolling stiffness sigma0 of the friction
+(2 N/um against 110 N/um): one DAC code moves a carriage at rest by ``Delta_F / sigma0``, and
+when eq. (9) fails against sigma0 (``K_min > sigma0``) PID + IMC hunts between DAC codes -- a
+limit cycle, a true peak-to-peak above 2 nm at rest with a noise-free encoder (12 and 14 bits
+here; 16 bits holds; ``test_core_design.py`` checks the verdict against ``simulate``).
+
 Two readings of the paper are made explicit:
 
 * eq. (6) prints ``R = Delta_P Delta_Phi``; dimensionally the roller radius whose encoder step
@@ -114,6 +121,24 @@ def minimum_stiffness_n_per_m(force_max_n: float, bits: int, error_m: float,
     return force_max_n / (2 ** bits * error_m * servo_factor)
 
 
+#: a true peak-to-peak at rest above this is a limit cycle (the design verdict's criterion)
+LIMIT_CYCLE_PP_M = 2e-9
+
+
+def dac_limit_cycle_expected(config: AxisConfig) -> bool:
+    """
+    Tell whether eq. (9) fails against the pre-rolling stiffness sigma0 (a DAC limit cycle).
+
+    ``K_min = 2 F_max / (2^N delta_k f) > sigma0``; False without pre-rolling friction.
+    """
+    plant, d = config.driver.plant, config.design
+    if plant.friction.model == 'none':
+        return False
+    k_min = minimum_stiffness_n_per_m(2.0 * config.shared.force_max_n, config.shared.dac_bits,
+                                      d.error_budget_m, d.servo_factor)
+    return k_min > plant.friction.initial_stiffness_n_per_m
+
+
 def travel_per_revolution_m(roller_radius_m: float, twist_angle_deg: float = 0.0) -> float:
     """Lead of the drive: ``pi D`` (conventional) or ``pi D tan(theta)`` (angular drive)."""
     lead = math.pi * 2.0 * roller_radius_m
@@ -196,9 +221,27 @@ def design_report(config: AxisConfig) -> List[DesignRow]:
         DesignRow('9', 'minimum stiffness', k_min, 'N/m',
                   f'delta_k = {d.error_budget_m:g} m; configured K_T '
                   f'{"meets" if plant.contact_stiffness_n_per_m > k_min else "FAILS"} it'),
+        *_at_rest_rows(config, k_min, f_range),
         DesignRow('-', 'travel per revolution', lead, 'm',
                   'pi D tan(theta)' if d.twist_angle_deg else 'pi D'),
     ]
+
+
+def _at_rest_rows(config: AxisConfig, k_min: float, f_range: float) -> List[DesignRow]:
+    """Eq. (9) against the stiffness at rest (sigma0), with the simulator's verdict."""
+    friction = config.driver.plant.friction
+    if friction.model == 'none':
+        return [DesignRow('9', 'minimum stiffness vs sigma0 at rest', k_min, 'N/m',
+                          'no pre-rolling friction configured: not checked')]
+    sigma0 = friction.initial_stiffness_n_per_m
+    step = dac_force_increment_n(f_range, config.shared.dac_bits, config.design.servo_factor)
+    verdict = ('FAILS it: expect a DAC limit cycle of PID + IMC at rest (true peak-to-peak '
+               f'> {LIMIT_CYCLE_PP_M * 1e9:g} nm)' if dac_limit_cycle_expected(config) else
+               'meets it: no DAC limit cycle expected')
+    return [DesignRow('9', 'minimum stiffness vs sigma0 at rest', k_min, 'N/m',
+                      f'at rest sigma0 = {sigma0:.3g} N/m holds the carriage: {verdict}'),
+            DesignRow('9', 'carriage move per DAC code at rest', step / sigma0, 'm',
+                      'Delta_F / sigma0 (on the pre-rolling spring)')]
 
 
 def report_as_dict(rows: List[DesignRow]) -> List[Dict[str, object]]:
