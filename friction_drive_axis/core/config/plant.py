@@ -95,7 +95,7 @@ class PlantConfig(Section):
 
     @property
     def pre_rolling_damping_ratio(self) -> float:
-        """Return the viscous damping ratio of the pre-rolling mode, ``c_v / (2 sqrt(s0 M_eq))``."""
+        """Return the pre-rolling mode's viscous damping ratio, ``c_v / (2 sqrt(s0 M_eq))``."""
         m_eq = self.carriage_mass_kg + self.rotor_mass_kg
         return self.viscous_damping_n_s_per_m / (
             2.0 * math.sqrt(self.friction.initial_stiffness_n_per_m * m_eq))
