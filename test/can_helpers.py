@@ -44,7 +44,7 @@ def closed_loop(backend: AxisBackend, config: AxisConfig, plan: StepPlan) -> Dic
     for step in plan.steps:
         schedule.push(step.time_ns, step.target_m)
     period_ns = config.shared.period_ns
-    out = {'y_m': [], 'command_n': [], 'applied_n': [], 'tick': [], 'counts': []}
+    out = {'y_m': [], 'command_n': [], 'applied_n': [], 'tick': [], 'counts': [], 'x_true_m': []}
     for k in range(plan.end_ns // period_ns):
         fb = backend.read()
         if k == 0:
@@ -56,6 +56,7 @@ def closed_loop(backend: AxisBackend, config: AxisConfig, plan: StepPlan) -> Dic
         out['y_m'].append(fb.position_m)
         out['tick'].append(fb.tick)
         out['counts'].append(fb.counts)
+        out['x_true_m'].append(fb.truth.position_m if fb.truth is not None else None)
         out['command_n'].append(u)
         out['applied_n'].append(backend.write_command(u, 0.0))
     return out

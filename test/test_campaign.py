@@ -36,6 +36,15 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     assert summary['pid']['median_delay_s'] >= 0.100
     assert summary['pid+imc']['resolved_fraction'] == 1.0
     assert [c['pattern'] for c in metrics['campaign']['cases']] == ['reverse']
+    # the sim driver's true state is recorded and the report takes the true metrics from it:
+    # the IMC's price (the carriage's jitter at rest) next to its gain
+    topics = metrics['bag']['topics']
+    assert topics['/axis_demo/axis_driver/sim/true_state']['count'] == \
+        topics['/axis_demo/joint_states']['count']
+    [case] = metrics['campaign']['cases']
+    assert case['imc_true_jitter_rms_m'] > case['pid_true_jitter_rms_m'] > 0.0
+    assert metrics['comparison']['delay_removed_fraction'] >= 0.90
+    assert metrics['configuration']['imc_cutoff_hz'] == 300.0
     # every step's live metrics (the sequencer) equal the ones recomputed from the bag
     differing = [(st['plan_id'], st['step_id'], st['mismatches']) for st in metrics['steps']
                  if not st['matches_live']]
@@ -44,3 +53,4 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     html = (run / 'report.html').read_text()
     assert html.count('data:image/png;base64,') >= len(FIGURES)
     assert 'IMC removes' in text and '[campaign] run 2/2: pid+imc' in text
+    assert 'IMC jit nm' in text and 'for a true jitter at rest of' in text

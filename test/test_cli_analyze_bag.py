@@ -134,3 +134,13 @@ def test_namespace_and_progress(bags, capsys, monkeypatch):
     monkeypatch.setattr(analyze_bag, 'PROGRESS_MIN_BYTES', 1)
     code, _, err = run(capsys, bags / 'imc', '--namespace', 'axis', '--no-nominal')
     assert code == 0 and 'reading imc: 100.0 %' in err
+
+
+def test_figure_series_are_decimated_to_their_end():
+    import numpy as np
+    from friction_drive_axis.analysis.figures import decimate
+    t = np.arange(99493.0)  # not a multiple of the bin size: the tail is a bin of its own
+    y = np.sin(t / 700.0)
+    tt, yy = decimate(t, y)
+    assert len(tt) <= 20002 and tt[-1] > t[-20] and np.all(np.diff(tt) >= 0)
+    assert yy.max() == y.max() and yy.min() == y.min()

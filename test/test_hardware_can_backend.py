@@ -53,6 +53,8 @@ def test_closed_loop_over_can_equals_simulate_and_the_sim_backend_bit_for_bit(en
     assert can_run['applied_n'] == reference.applied_n.tolist()
     assert can_run == sim_run
     assert can_run['tick'] == list(range(reference.ticks))
+    # both simulated backends hand the true state along with each sample (publish_true_state)
+    assert can_run['x_true_m'] == reference.x_true_m.tolist()
     # the run moved: 25 nm steps resolved, noise and friction on
     assert max(can_run['y_m']) > 40e-9 and len(set(can_run['counts'])) > 10
 

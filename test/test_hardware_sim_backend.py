@@ -51,3 +51,27 @@ def test_velocity_is_backward_difference():
     backend.write_command(5.0, 0.0)
     b = backend.read()
     assert b.velocity_m_s == (b.position_m - a.position_m) / backend.shared.dt_s
+
+
+def test_the_true_state_comes_with_each_sample_unless_switched_off():
+    shared = SharedConfig()
+    backend = SimBackend(shared, from_flat(DriverConfig, {}))
+    assert not backend.publishes_truth  # decided at open
+    backend.open()
+    backend.enable()
+    assert backend.publishes_truth
+    for force in (3.0, -1.0, 0.5):
+        fb = backend.read()
+        plant = backend.plant
+        assert fb.truth.position_m == plant.position_m  # no zero offset yet
+        assert (fb.truth.velocity_m_s, fb.truth.friction_n) == (plant.velocity_m_s,
+                                                                plant.friction_force_n)
+        backend.write_command(force, 0.0)
+    backend.disable()
+    backend.set_zero()
+    fb = backend.read()
+    assert fb.truth.position_m == backend.plant.position_m - backend.zero_offset_m  # its frame
+    assert abs(fb.truth.position_m - fb.position_m) < 20e-9
+    quiet = SimBackend(shared, from_flat(DriverConfig, {'publish_true_state': False}))
+    quiet.open()
+    assert not quiet.publishes_truth and quiet.read().truth is None

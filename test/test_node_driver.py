@@ -283,3 +283,20 @@ def test_driver_services_refuse_cleanly_and_latch_faults(ros_graph):
     states = client.subscribe(JointState, f'{nh.NS}/joint_states')
     assert client.spin_until(lambda: len(states) > 10, 10.0)
     assert all(math.isfinite(m.position[0]) and m.name == ['axis'] for m in states)
+    # the sim backend publishes the true state by default, on its private topic
+    truth = client.subscribe(JointState, f'{node}/sim/true_state')
+    assert client.spin_until(lambda: len(truth) > 10, 10.0)
+    assert all(abs(m.position[0] - 0.0) < 1e-6 and m.name == ['axis'] for m in truth)
+
+
+def test_no_true_state_topic_when_switched_off(ros_graph):
+    config = nh.axis_config({'shared.clock_mode': 'realtime', 'driver.start_enabled': False,
+                             'driver.publish_true_state': False})
+    params = nh.write_config(config, ros_graph.work_dir / 'quiet.yaml')
+    ros_graph.spawn('driver', params, namespace=nh.NS)
+    client = ros_graph.client()
+    states = client.subscribe(JointState, f'{nh.NS}/joint_states')
+    assert client.spin_until(lambda: len(states) > 10, 20.0)
+    topics = dict(client.node.get_topic_names_and_types())
+    assert f'{nh.NS}/joint_states' in topics
+    assert f'{nh.NS}/axis_driver/sim/true_state' not in topics

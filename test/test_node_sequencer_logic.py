@@ -325,9 +325,11 @@ def test_a_step_that_cannot_settle_times_out():
             break
     [done] = finished
     [report] = done.reports
+    ss_error = report.metrics.steady_state_error_mean_m
     assert not done.success and report.timed_out and not report.in_position
     assert report.window_end_ns - report.command_stamp_ns == 400 * PERIOD_NS
-    assert 'not in position after 0.2 s' in done.message
+    assert f'not in position after 0.2 s (error {format_length(ss_error, True)}, window' \
+        in done.message
     assert 'timed out after 0.2 s' in done.message
     assert 'NOT resolved' in done.message
 

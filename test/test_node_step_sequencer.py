@@ -133,6 +133,9 @@ def wait_still(axis: Axis, count: int = 100, attempts: int = 20) -> None:
 
 
 def test_step_forward_then_reverse_land_within_5_nm(axis):
+    # the in-position rule the replies follow is stated in the log at start
+    assert ('in position: within 2.42 nm of the target for 50 ms (3 sigma_enc / sqrt(11)'
+            in axis.graph.output(axis.procs['step_sequencer']))
     axis.events.clear()
     for service, sign in (('step_forward', +1), ('step_reverse', -1)):
         before = assert_still(axis)

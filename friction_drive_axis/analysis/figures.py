@@ -37,12 +37,12 @@ COLORS = {'pid': '#d62728', 'pid+imc': '#1f77b4', 'unknown': '#7f7f7f'}
 
 def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
              ) -> Tuple[np.ndarray, np.ndarray]:
-    """Reduce a long series to min/max pairs per bin, keeping its envelope visible."""
+    """Reduce a long series to min/max pairs per bin, keeping its envelope visible (to the end)."""
     n = len(t)
     if n <= max_points:
         return t, y
-    bins = max_points // 2
-    size = n // bins
+    size = -(-n // (max_points // 2))  # ceil: every sample lands in a bin
+    bins = n // size
     m = bins * size
     tb = t[:m].reshape(bins, size)
     yb = y[:m].reshape(bins, size)
@@ -52,6 +52,9 @@ def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
     second = np.maximum(lo, hi)
     tt = np.column_stack((tb[rows, first], tb[rows, second])).ravel()
     yy = np.column_stack((yb[rows, first], yb[rows, second])).ravel()
+    if m < n:  # the last, shorter bin
+        tail = sorted((m + int(np.argmin(y[m:])), m + int(np.argmax(y[m:]))))
+        tt, yy = np.concatenate((tt, t[tail])), np.concatenate((yy, y[tail]))
     return tt, yy
 
 

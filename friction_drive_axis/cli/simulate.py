@@ -200,8 +200,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     if reference is not None:
         print(format_summary(reference))
         print(format_comparison(comparison))
-    print(f'resolution floor {floor["configured_m"] * 1e9:.2f} nm from the encoder noise '
-          f'alone, {floor["measured_m"] * 1e9:.2f} nm with the noise this run measured '
+    print(f'resolution floor {floor["configured_m"] * 1e9:.3g} nm from the encoder noise '
+          f'alone, {floor["measured_m"] * 1e9:.3g} nm with the noise this run measured '
           f'(one-sided alpha {floor["alpha"]:g}, steady-state windows of '
           f'{floor["window_samples"]:.0f} samples; {wall:.2f} s wall)')
     return EXIT_OK

@@ -20,11 +20,11 @@ from typing import Dict, List, Optional, Sequence
 
 from friction_drive_axis.core.steps.metrics import (in_position_measurable, StepMetrics, timed,
                                                     true_timed)
-from friction_drive_axis.core.steps.settling import BAND_TOO_WIDE
+from friction_drive_axis.core.steps.settling import BAND_TOO_WIDE, NOT_SETTLED
 import numpy as np
 
 #: medians over every complete step with a finite value
-MEDIAN_KEYS = ('settling_time_s', 'in_position_s', 'steady_state_error_mean_m',
+MEDIAN_KEYS = ('settling_time_s', 'steady_state_error_mean_m',
                'steady_state_error_rms_m', 'steady_state_std_m', 'shift_se_m',
                'true_settling_time_s', 'true_steady_state_error_mean_m', 'true_jitter_rms_m')
 #: medians over the timed steps only (``metrics.timed``): the crossings, delay and overshoot of
@@ -51,12 +51,15 @@ def summarize(metrics: Sequence[StepMetrics], aborted: Optional[Sequence[bool]] 
     :param faulted: per step, True when the driver's output was off or faulted during its
         window: counted in ``faulted``, left out like an aborted step.
     :returns: ``steps``, ``aborted``, ``faulted``, ``complete``; of the complete steps
-        ``significant``, ``accurate``, ``resolved``, ``in_position``, ``unsettled`` (settling
-        nan), ``settling_not_measurable`` (the band not narrower than half the step),
-        ``true_unsettled`` (true position known, true settling nan), ``timed`` and
+        ``significant``, ``accurate``, ``resolved``, ``in_position``, ``in_position_trivial``
+        (the window not narrower than half the step), ``unsettled`` (not settled inside the
+        window), ``settling_not_measurable`` (the band not narrower than half the step),
+        ``true_unsettled`` and ``true_settling_not_measurable`` (the same on the true position),
+        ``timed`` and
         ``true_timed``; ``resolved_fraction`` (of all steps); ``median_<key>`` and
-        ``n_<key>`` for :data:`MEDIAN_KEYS` (complete steps), :data:`TIMED_KEYS` (complete
-        timed steps) and :data:`TRUE_TIMED_KEYS`.
+        ``n_<key>`` for :data:`MEDIAN_KEYS` (complete steps), ``in_position_s`` (steps whose
+        window is narrower than half the step), :data:`TIMED_KEYS` (complete timed steps) and
+        :data:`TRUE_TIMED_KEYS`.
     """
     n = len(metrics)
     cut_a = list(aborted) if aborted is not None else [False] * n
@@ -75,16 +78,17 @@ def summarize(metrics: Sequence[StepMetrics], aborted: Optional[Sequence[bool]] 
         'resolved': float(sum(m.resolved for m in complete)),
         'in_position': float(sum(math.isfinite(m.in_position_s) for m in complete)),
         'in_position_trivial': float(sum(not in_position_measurable(m) for m in complete)),
-        'unsettled': float(sum(not math.isfinite(m.settling_time_s) for m in complete)),
+        'unsettled': float(sum(m.settling_note == NOT_SETTLED for m in complete)),
         'settling_not_measurable': float(sum(m.settling_note == BAND_TOO_WIDE
                                              for m in complete)),
-        'true_unsettled': float(sum(math.isfinite(m.true_jitter_rms_m)
-                                    and not math.isfinite(m.true_settling_time_s)
-                                    for m in complete)),
+        'true_unsettled': float(sum(m.true_settling_note == NOT_SETTLED for m in complete)),
+        'true_settling_not_measurable': float(sum(m.true_settling_note == BAND_TOO_WIDE
+                                                  for m in complete)),
     }
     out['resolved_fraction'] = out['resolved'] / n if n else math.nan
-    for keys, steps in ((MEDIAN_KEYS, complete), (TIMED_KEYS, with_time),
-                        (TRUE_TIMED_KEYS, with_true_time)):
+    measurable = [m for m in complete if in_position_measurable(m)]
+    for keys, steps in ((MEDIAN_KEYS, complete), (('in_position_s',), measurable),
+                        (TIMED_KEYS, with_time), (TRUE_TIMED_KEYS, with_true_time)):
         for key in keys:
             values = [getattr(m, key) for m in steps if math.isfinite(getattr(m, key))]
             out[f'median_{key}'] = _median(values)
