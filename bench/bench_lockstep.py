@@ -1,8 +1,9 @@
 """
 Lockstep speed: ticks/s of driver + controller (+ the step sequencer, when installed).
 
-Usage: ``python bench/bench_lockstep.py [--windows 5] [--no-sequencer]``. Goal: >= 3.5 k
-ticks/s with driver + controller + sequencer.
+Usage: ``python bench/bench_lockstep.py [--windows 5] [--no-sequencer] [--no-true-state]``.
+Goal: >= 3.5 k ticks/s with driver + controller + sequencer. ``--no-true-state`` switches the
+sim driver's ``~/sim/true_state`` off (``publish_true_state``, on by default) to show its cost.
 
 The rate is the driver's ``loop_rate_hz`` diagnostics (ticks per 1 s window; median over
 ``--windows`` windows after one warm-up window), so nothing is added to the per-tick path. Also
@@ -55,12 +56,13 @@ def measure(graph: RosGraph, diagnostics: nh.Diagnostics, procs: Dict[str, objec
     return out
 
 
-def run(with_sequencer: bool, windows: int) -> Dict[str, float]:
+def run(with_sequencer: bool, windows: int, true_state: bool = True) -> Dict[str, float]:
     """Start the graph, measure, stop it."""
     work = Path(tempfile.mkdtemp(prefix='bench_lockstep_'))
     try:
         config = with_overrides(load_params_file(config_path('axis_sim.yaml')), {
             'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
+            'driver.publish_true_state': true_state,
             # a wall-time stall of a shared machine must not fault the loop while measuring
             'driver.watchdog_timeout_s': 5.0})
         params = work / 'axis.yaml'
@@ -82,6 +84,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--windows', type=int, default=5, help='1 s windows measured')
     parser.add_argument('--no-sequencer', action='store_true')
+    parser.add_argument('--no-true-state', action='store_true',
+                        help='driver.publish_true_state false (no ~/sim/true_state)')
     args = parser.parse_args()
     cases = [('driver + controller', False)]
     try:
@@ -91,9 +95,10 @@ def main() -> int:
     except FileNotFoundError:
         print('(no step_sequencer executable: measuring driver + controller only)')
     for label, with_sequencer in cases:
-        figures = run(with_sequencer, args.windows)
+        figures = run(with_sequencer, args.windows, not args.no_true_state)
         cpu = ', '.join(f'{k.split(".", 1)[1]} {v:.0f}' for k, v in figures.items()
                         if k.startswith('cpu_us_per_tick.'))
+        label += '' if args.no_true_state else ' (true state published)'
         print(f'{label}: {figures["ticks_per_s"]:.0f} ticks/s (goal >= 3500); tick round trip '
               f'p50 {figures["rtt_p50_s"] * 1e3:.3f} ms, p99 {figures["rtt_p99_s"] * 1e3:.3f} '
               f'ms; CPU per tick [us]: {cpu}')

@@ -207,8 +207,8 @@ def format_step_reply(report: StepReport) -> str:
 
     E.g. ``+25.0 nm (target 25.0 nm): in position 49.5 ms, t90 44.5 ms, settled 130.0 ms
     (last exit from +-2.5 nm), ss error -0.04 nm, ss RMS 3.3 nm, resolved (moved +25.0 nm +-
-    0.5 nm)``; a step never in position says ``not in position after 2 s (error +4.10 nm, window +-2.42
-    nm)``.
+    0.5 nm)``; a step never in position says ``not in position after 2 s (error +4.10 nm,
+    window +-2.42 nm)``.
     """
     m = report.metrics
     window = (report.window_end_ns - report.command_stamp_ns) / NS_PER_S

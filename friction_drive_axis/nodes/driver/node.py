@@ -89,6 +89,7 @@ class AxisDriverNode(ClosingNode):
         self._settled_since = None
         self._fine_active = False
         self._clock_listeners = False
+        self._truth_listeners = False
         self._next_diag_s = time.monotonic() + self._diag_period_s
         self._diag_tick = 0
         self._diag_s = time.monotonic()
@@ -131,7 +132,7 @@ class AxisDriverNode(ClosingNode):
         self._state_pub.publish(self._state_codec.encode(
             t_ns, (fb.position_m,), (fb.velocity_m_s,), (fb.applied_force_n,)))
         truth = fb.truth
-        if truth is not None:
+        if truth is not None and self._truth_listeners:  # like /clock: only when listened to
             self._truth_pub.publish(self._state_codec.encode(
                 t_ns, (truth.position_m,), (truth.velocity_m_s,), (truth.friction_n,)))
         if self._clock_listeners:  # /clock only when someone listens (checked every 10 ms)
@@ -194,6 +195,8 @@ class AxisDriverNode(ClosingNode):
         loop = self.loop
         self._clock_listeners = (self._clock_pub is not None
                                  and self._clock_pub.get_subscription_count() > 0)
+        self._truth_listeners = (self._truth_pub is not None
+                                 and self._truth_pub.get_subscription_count() > 0)
         if not loop.started:
             if self._partners_matched():
                 if self._settled_since is None:
