@@ -49,7 +49,9 @@ PARAMETER_EVENTS = '/parameter_events'
 #: state, what the encoder reads before noise and quantisation. position = true position [m], in
 #: the joint_states frame (the ~/set_zero offset applied); velocity = true velocity [m/s]; effort
 #: = pre-rolling friction force [N]; header.stamp = the stamp of the joint_states sample of the
-#: same tick. A private topic of the driver node: ``<namespace>/axis_driver/sim/true_state``.
+#: same tick. A private topic of the driver node: ``<namespace>/axis_driver/sim/true_state``;
+#: published while a reader is matched (checked every 10 ms, like /clock), so it costs nothing
+#: per tick otherwise.
 SIM_TRUE_STATE = '~/sim/true_state'
 #: :data:`SIM_TRUE_STATE` relative to the axis namespace (as the recorder and a bag name it)
 SIM_TRUE_STATE_IN_NAMESPACE = DRIVER_NODE + SIM_TRUE_STATE[1:]

@@ -1,5 +1,6 @@
 """Steps of a recorded run: from events or set-points, metrics recomputed, Delta-t, time bases."""
 
+from dataclasses import replace
 import math
 from pathlib import Path
 
@@ -190,3 +191,56 @@ def test_live_parameter_changes_apply_from_the_next_plan_on(bags):
     bad = analyze_run(with_change(first_log - 1, value=-1.0))
     assert equal(bad.steps, baseline)
     assert any('skipped' in n and 'kp_n_per_m' in n for n in bad.notes)
+
+
+def test_true_metrics_come_from_the_recorded_true_state(bags):
+    """A bag of the sim backend holds ~/sim/true_state: the true metrics equal simulate's."""
+    plan, runs = bags
+    for controller, run in runs.items():
+        assert len(run.true_state) == len(run.joint_states)
+        expected = run_case(CONFIG, plan, controller).metrics
+        got = [s.metrics for s in analyze_run(run).steps]
+        for name in ('true_t50_s', 'true_delay_s', 'true_overshoot_m', 'true_settling_time_s',
+                     'true_steady_state_error_mean_m', 'true_jitter_rms_m'):
+            np.testing.assert_array_equal([getattr(m, name) for m in got],
+                                          [getattr(m, name) for m in expected], err_msg=name)
+        assert all(0.0 < m.true_jitter_rms_m < 5e-9 for m in got)
+    # without the topic (a real axis): the true metrics are unknown, the rest unchanged
+    run = runs['pid+imc']
+    blind = replace(run, true_state=type(run.true_state).empty(('position', 'velocity',
+                                                                'friction')))
+    steps = analyze_run(blind, nominal=False).steps
+    assert all(math.isnan(s.metrics.true_jitter_rms_m) for s in steps)
+    assert all(same(a.metrics, b.metrics) for a, b in zip(
+        steps, analyze_run(run, nominal=False).steps))
+
+
+def test_cut_and_faulted_steps_are_counted_and_left_out(bags):
+    """A step aborted (its event says so) and one run while the output was off: both counted."""
+    from friction_drive_axis.analysis.figures import run_figure
+    from friction_drive_axis.analysis.recorded import Series, StatusRecord
+    from friction_drive_axis.analysis.steps import disabled_spans
+    from friction_drive_axis.analysis.time_bases import Signals
+    _, runs = bags
+    run = runs['pid+imc']
+    first = analyze_run(run, nominal=False)
+    js = run.joint_states
+    # the output goes off 50 ms into step 3 (index 2) and back on after 100 ms
+    t3 = first.steps[2].time_ns
+    k = int(np.searchsorted(js.stamp_ns, t3 + 50_000_000))
+    off, on = int(js.log_ns[k]), int(js.log_ns[k + 200])
+    enabled = Series(np.array([0, off, on], np.int64), np.array([0, off, on], np.int64),
+                     np.array([[1.0], [0.0], [1.0]]), ('enabled',))
+    events = [replace(e, values={**e.values, 'aborted': 'True'}) if i == 0 else e
+              for i, e in enumerate(run.step_events)]
+    assert all(isinstance(e, StatusRecord) for e in events)
+    analysis = analyze_run(replace(run, enabled=enabled, step_events=events), nominal=False)
+    assert [(s.aborted, s.faulted) for s in analysis.steps] == [
+        (True, False), (False, False), (False, True), (False, False)]
+    s = analysis.summaries()['pid+imc']
+    assert (s['steps'], s['aborted'], s['faulted'], s['complete']) == (4, 1, 1, 2)
+    assert s['resolved'] <= 2 and s['n_t50_s'] <= 2
+    sig = Signals(analysis.run, 0, len(js))
+    [(begin, end)] = disabled_spans(analysis.run, sig)
+    assert begin == js.stamp_ns[k] and end == js.stamp_ns[k + 200]
+    assert run_figure(analysis) is not None  # the span is drawn

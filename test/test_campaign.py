@@ -39,8 +39,12 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     # the sim driver's true state is recorded and the report takes the true metrics from it:
     # the IMC's price (the carriage's jitter at rest) next to its gain
     topics = metrics['bag']['topics']
-    assert topics['/axis_demo/axis_driver/sim/true_state']['count'] == \
-        topics['/axis_demo/joint_states']['count']
+    # (a reader matched after tick 0 misses the first samples: the driver publishes the true
+    # state while someone listens, checked every 10 ms, and waits at tick 0 only for the
+    # true-state readers it has discovered by then)
+    truth, states = (topics[f'/axis_demo/{t}']['count']
+                     for t in ('axis_driver/sim/true_state', 'joint_states'))
+    assert states - 200 <= truth <= states
     [case] = metrics['campaign']['cases']
     assert case['imc_true_jitter_rms_m'] > case['pid_true_jitter_rms_m'] > 0.0
     assert metrics['comparison']['delay_removed_fraction'] >= 0.90

@@ -4,7 +4,8 @@ import math
 
 from friction_drive_axis.core.config.controller import ProfileConfig
 from friction_drive_axis.core.config.sequencer import SequencerConfig
-from friction_drive_axis.core.control.reference import ReferenceProfile
+from friction_drive_axis.core.control.reference import (move_profile_ns, profile_duration_s,
+                                                       ReferenceProfile)
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
 from friction_drive_axis.core.steps.plans import make_plan, plan_from_config, step_sizes
 from friction_drive_axis.errors import CommandRejectedError
@@ -63,6 +64,25 @@ def test_trapezoid_respects_limits_and_lands_on_target():
     assert pos[-1] == target and vel[-1] == 0.0
     assert max(pos) <= target + 1e-15  # no overshoot
     assert any(abs(v - v_max) < 1e-12 for v in vel)  # cruise phase reached
+
+
+@pytest.mark.parametrize('distance, v_max, a_max', [(1e-4, 1e-3, 0.05), (1e-6, 1e-4, 1e-5),
+                                                    (-3e-5, 1e-5, 0.0)])
+def test_profile_duration_is_the_time_the_reference_takes(distance, v_max, a_max):
+    dt = 5e-4
+    prof = ReferenceProfile(ProfileConfig(max_velocity_m_s=v_max, max_acceleration_m_s2=a_max),
+                            dt)
+    prof.reset(0.0)
+    k = 0
+    while prof.position_m != distance:
+        prof.update(distance)
+        k += 1
+    expected = profile_duration_s(distance, v_max, a_max)
+    assert k * dt == pytest.approx(expected, abs=3 * dt)  # the discrete braking rounds up
+    ns = move_profile_ns(distance, (v_max, a_max), 500_000)
+    assert ns % 500_000 == 0 and 0 <= ns - expected * 1e9 < 500_000
+    assert move_profile_ns(distance, (0.0, 0.0), 500_000) == 0
+    assert profile_duration_s(distance, 0.0, 0.0) == 0.0
 
 
 def test_velocity_limited_ramp():

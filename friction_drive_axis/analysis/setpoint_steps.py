@@ -17,6 +17,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from friction_drive_axis.analysis.recorded import RecordedRun
 from friction_drive_axis.analysis.time_bases import segment_of, Signals
 from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.control.reference import move_profile_ns
 from friction_drive_axis.core.steps.metrics import empty_metrics, in_position_time_s, StepWindow
 from friction_drive_axis.core.steps.report import StepReport
 from friction_drive_axis.core.steps.windows import (close_after_ns, HOLD_MEAN_S,
@@ -59,12 +60,14 @@ def plans_from_setpoints(run: RecordedRun, config: AxisConfig, signals: Sequence
     candidates = sorted({c.step_size_m, -c.step_size_m, *c.custom_steps_m}, key=abs)
     # per time base: the target in effect from each stamp on (a repeated stamp: the last wins)
     per_segment: Dict[int, Dict[int, float]] = {}
-    for stamp, log, target in zip(sp.stamp_ns.tolist(), sp.log_ns.tolist(),
-                                  sp.values[:, 0].tolist()):
+    profiles: Dict[Tuple[int, int], Tuple[float, float]] = {}  # a profiled move's limits
+    for stamp, log, target, v_max, a_max in zip(
+            sp.stamp_ns.tolist(), sp.log_ns.tolist(), *sp.values.T.tolist()):
         seg = segment_of(signals, stamp, log)
         if seg is None:
             continue  # takes effect outside the recorded samples
         per_segment.setdefault(seg, {})[stamp] = target
+        profiles[(seg, stamp)] = (v_max, a_max)
     plans: List[Tuple[int, List[StepReport]]] = []
     next_id = 1
     for seg in sorted(per_segment):
@@ -105,7 +108,8 @@ def plans_from_setpoints(run: RecordedRun, config: AxisConfig, signals: Sequence
                     group[i + 1][0] if i + 1 < len(group) else s[0] + dwell_ns))
                     for i, s in enumerate(group)]
             else:
-                end = _single_step_end(sig, config, group[0])
+                limits = profiles.get((seg, group[0][0]), (0.0, 0.0))
+                end = _single_step_end(sig, config, group[0], limits)
                 limit = groups[k + 1][0][0] if k + 1 < len(groups) else None
                 if limit is not None and end > limit:
                     end = limit
@@ -122,13 +126,19 @@ def _report(step_id: int, plan_id: int, kind: str, step: Tuple[int, float, float
                       empty_metrics(ns_to_s(stamp), size, target), 0, 0, controller='unknown')
 
 
-def _single_step_end(sig: Signals, config: AxisConfig, step: Tuple[int, float, float]) -> int:
-    """Replay the sequencer's in-position check of a single step; return its window end [ns]."""
+def _single_step_end(sig: Signals, config: AxisConfig, step: Tuple[int, float, float],
+                     limits: Tuple[float, float] = (0.0, 0.0)) -> int:
+    """
+    Replay the sequencer's in-position check of a single step; return its window end [ns].
+
+    :param limits: a profiled move's velocity and acceleration limits (its timeout starts
+        when the profile ends); (0, 0): a step.
+    """
     stamp, size, target = step
     period = config.shared.period_ns
     m_cfg = config.sequencer.metrics
-    timeout = stamp + math.ceil(round(config.sequencer.settle_timeout_s * NS_PER_S) / period) \
-        * period
+    timeout = stamp + move_profile_ns(size, limits, period) + math.ceil(
+        round(config.sequencer.settle_timeout_s * NS_PER_S) / period) * period
     check_ns = round(SETTLE_CHECK_S * NS_PER_S)
     noise = config.shared.encoder.effective[0]
     close_after = close_after_ns(m_cfg, config.shared)

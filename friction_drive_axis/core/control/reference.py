@@ -11,6 +11,7 @@ import math
 from typing import Tuple
 
 from friction_drive_axis.core.config.controller import ProfileConfig
+from friction_drive_axis.timebase import NS_PER_S
 
 
 def profile_duration_s(distance_m: float, max_velocity_m_s: float,
@@ -31,6 +32,18 @@ def profile_duration_s(distance_m: float, max_velocity_m_s: float,
     if v == math.inf or d < v * v / a:
         return 2.0 * math.sqrt(d / a)
     return d / v + v / a
+
+
+def move_profile_ns(distance_m: float, limits: Tuple[float, float], period_ns: int) -> int:
+    """
+    Return how long a profiled move's profile runs, rounded up to a tick [ns] (0: a step).
+
+    :param limits: (velocity, acceleration) limits; (0, 0) is a step.
+    """
+    if limits[0] == 0.0 and limits[1] == 0.0:
+        return 0
+    seconds = profile_duration_s(distance_m, limits[0], limits[1])
+    return math.ceil(seconds * NS_PER_S / period_ns) * period_ns
 
 
 class ReferenceProfile:

@@ -11,7 +11,8 @@ which the metrics are computed with :func:`core.steps.metrics.analyze_steps`:
   in position and spans at least ``baseline_s``: ``L = max(t_confirmed / (1 - fraction),
   baseline_s / fraction)`` with ``t_confirmed = in_position_s + in_position_dwell_s``, rounded
   up to a tick, at most ``settle_timeout_s`` (then the step has *timed out*: it was never in
-  position). The in-position check
+  position; a profiled ``~/move_to``: ``settle_timeout_s`` after its profile ends,
+  ``core.control.reference.move_profile_ns``). The in-position check
   (:func:`~friction_drive_axis.core.steps.metrics.in_position_time_s`) runs every
   ``SETTLE_CHECK_S`` of sample time.
 

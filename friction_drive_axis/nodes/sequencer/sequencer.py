@@ -23,7 +23,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 from friction_drive_axis.core.config.sequencer import SequencerConfig
 from friction_drive_axis.core.config.shared import SharedConfig
-from friction_drive_axis.core.control.reference import profile_duration_s
+from friction_drive_axis.core.control.reference import move_profile_ns
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from friction_drive_axis.core.steps.report import format_length
 from friction_drive_axis.core.steps.windows import HOLD_MEAN_S, lead_ns
@@ -304,10 +304,9 @@ class StepSequencer:
         if limits != (0.0, 0.0):
             step = job.steps[0]
             step.max_velocity_m_s, step.max_acceleration_m_s2 = limits
-            seconds = profile_duration_s(size, *limits)
-            job.profile_ns = math.ceil(seconds * NS_PER_S / self.period_ns) * self.period_ns
+            job.profile_ns = move_profile_ns(size, limits, self.period_ns)
             message += (f' on the move profile ({limits[0]:g} m/s, {limits[1]:g} m/s^2, '
-                        f'{seconds:.2f} s)')
+                        f'{job.profile_ns / NS_PER_S:.2f} s)')
         duration = (self.lead_ns + job.profile_ns + self.meter.timeout_ns) / NS_PER_S
         return self._started(job, duration, message)
 
