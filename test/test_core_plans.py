@@ -5,7 +5,7 @@ import math
 from friction_drive_axis.core.config.controller import ProfileConfig
 from friction_drive_axis.core.config.sequencer import SequencerConfig
 from friction_drive_axis.core.control.reference import (move_profile_ns, profile_duration_s,
-                                                       ReferenceProfile)
+                                                        ReferenceProfile)
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
 from friction_drive_axis.core.steps.plans import make_plan, plan_from_config, step_sizes
 from friction_drive_axis.errors import CommandRejectedError
