@@ -310,6 +310,18 @@ def test_a_far_move_to_approaches_on_the_profile_with_less_overshoot():
     assert axis.setpoints[-1].max_velocity_m_s == 0.0
 
 
+def test_a_step_inside_the_noise_band_prints_no_timing():
+    """2 nm with the 16 nm encoder: no t90 and no settling time as numbers, never 'settled 0.0'."""
+    axis = Axis(config(**{'sequencer.step_size_m': 2e-9}))
+    axis.run(0.3)
+    axis.start('start_step', +1)
+    done = axis.until_finished()
+    assert 't90 n/m' in done.message or 't90 n.s.' in done.message, done.message
+    assert 'settling not measurable (band +-2.42 nm not narrower than half the step)' in \
+        done.message
+    assert 'settled 0.0' not in done.message and 'window +-2.42 nm not narrower' in done.message
+
+
 def test_a_step_that_cannot_settle_times_out():
     cfg = config(**{'sequencer.settle_timeout_s': 0.2})
     seq = StepSequencer(cfg.shared, cfg.sequencer)

@@ -16,7 +16,7 @@ from typing import List, Mapping, Optional, Sequence, Tuple
 
 from friction_drive_axis.core.config.sequencer import MetricsConfig
 from friction_drive_axis.core.config.shared import SharedConfig
-from friction_drive_axis.core.steps.metrics import StepMetrics, StepWindow, TRUE_FIELDS
+from friction_drive_axis.core.steps.metrics import StepMetrics, StepWindow, timed, TRUE_FIELDS
 from friction_drive_axis.core.steps.settling import BAND_TOO_WIDE
 from friction_drive_axis.interface import STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
@@ -208,7 +208,8 @@ def format_step_reply(report: StepReport) -> str:
     E.g. ``+25.0 nm (target 25.0 nm): in position 49.5 ms, t90 44.5 ms, settled 130.0 ms
     (last exit from +-2.5 nm), ss error -0.04 nm, ss RMS 3.3 nm, resolved (moved +25.0 nm +-
     0.5 nm)``; a step never in position says ``not in position after 2 s (error +4.10 nm,
-    window +-2.42 nm)``.
+    window +-2.42 nm)``; the t90 of a step that is not timed (``metrics.timed``) is ``n.s.``
+    (not significant) or ``n/m`` (inside its noise band).
     """
     m = report.metrics
     window = (report.window_end_ns - report.command_stamp_ns) / NS_PER_S
@@ -221,7 +222,8 @@ def format_step_reply(report: StepReport) -> str:
         place = (f'not in position after {window:g} s (error '
                  f'{format_length(m.steady_state_error_mean_m, True)}, window '
                  f'+-{format_length(m.in_position_window_m)})')
-    parts = [place, f't90 {format_ms(m.t90_s)}', _settled_text(m),
+    t90 = format_ms(m.t90_s) if timed(m) else 'n.s.' if not m.significant else 'n/m'
+    parts = [place, f't90 {t90}', _settled_text(m),
              f'ss error {format_length(m.steady_state_error_mean_m, True)}',
              f'ss RMS {format_length(m.steady_state_error_rms_m)}', _resolved_text(m)]
     if report.timed_out:

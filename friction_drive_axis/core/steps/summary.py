@@ -104,17 +104,18 @@ def compare_controllers(pid: Dict[str, float], imc: Dict[str, float],
     :param pid: :func:`summarize` of the PID steps.
     :param imc: :func:`summarize` of the PID + IMC steps.
     :param flags: the caller's reasons to distrust the comparison (kept, in order).
-    :returns: ``delay_removed_fraction`` (of PID's median Delta-t, significant steps; nan when
+    :returns: ``delay_removed_fraction`` (of PID's median Delta-t, timed steps; nan when
         either is missing), the medians and step counts behind it, the same on the true
         position (``true_delay_removed_fraction``), the true jitter at rest of both and
-        ``flags`` (a list of sentences; empty when nothing is wrong).
+        ``flags`` (a list of sentences; empty when nothing is wrong; a comparison without any
+        Delta-t, e.g. without a nominal run, is not flagged: it has no figure).
     """
     def removed(key: str) -> float:
         p, i = pid[f'median_{key}'], imc[f'median_{key}']
         return 1.0 - i / p if math.isfinite(p) and math.isfinite(i) and p != 0.0 else math.nan
     out_flags = list(flags)
     n_pid, n_imc = int(pid['n_delay_s']), int(imc['n_delay_s'])
-    if min(n_pid, n_imc) < MIN_REMOVAL_STEPS:
+    if 0 < max(n_pid, n_imc) and min(n_pid, n_imc) < MIN_REMOVAL_STEPS:
         out_flags.append(f'from {n_pid} PID and {n_imc} PID + IMC timed steps with a delta-t '
                          f'(fewer than {MIN_REMOVAL_STEPS} per controller)')
     return {
@@ -136,9 +137,14 @@ def format_comparison(c: Dict[str, object]) -> str:
     jitter at rest of 1.93 nm against PID's 0.82 nm (x2.4)``.
     """
     removed = c['delay_removed_fraction']
-    gain = (f"PID + IMC removes {removed * 100:.1f} % of PID's median delta-t"
-            if math.isfinite(removed) else 'the delta-t removed by PID + IMC is unknown')
-    gain += f' ({c["pid_steps"]} and {c["imc_steps"]} timed steps)'
+    if math.isfinite(removed):
+        gain = (f"PID + IMC removes {removed * 100:.1f} % of PID's median delta-t "
+                f'({c["pid_steps"]} and {c["imc_steps"]} timed steps)')
+    elif c['pid_steps'] or c['imc_steps']:
+        gain = (f'the delta-t removed by PID + IMC is unknown ({c["pid_steps"]} and '
+                f'{c["imc_steps"]} timed steps)')
+    else:
+        gain = 'the delta-t removed by PID + IMC is unknown (no step has a delta-t)'
     jp, ji = c['pid_true_jitter_rms_m'], c['imc_true_jitter_rms_m']
     if math.isfinite(jp) and math.isfinite(ji):
         ratio = f' (x{ji / jp:.1f})' if jp > 0.0 else ''
