@@ -44,7 +44,9 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     # true-state readers it has discovered by then)
     truth, states = (topics[f'/axis_demo/{t}']['count']
                      for t in ('axis_driver/sim/true_state', 'joint_states'))
-    assert states - 200 <= truth <= states
+    assert 0.9 * states <= truth <= states
+    assert all(st['true_jitter_rms_m'] is not None and st['true_jitter_rms_m'] > 0.0
+               for st in metrics['steps'])
     [case] = metrics['campaign']['cases']
     assert case['imc_true_jitter_rms_m'] > case['pid_true_jitter_rms_m'] > 0.0
     assert metrics['comparison']['delay_removed_fraction'] >= 0.90
