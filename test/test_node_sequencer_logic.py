@@ -4,14 +4,10 @@ import copy
 from dataclasses import fields
 import math
 
-from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
-from friction_drive_axis.core.control.controller import AxisController
-from friction_drive_axis.core.control.setpoints import SetpointSchedule
-from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, TRUE_FIELDS
 from friction_drive_axis.core.steps.report import (format_length, format_step_reply,
-                                                   parse_step_event, step_event_values, StepReport,
+                                                   parse_step_event, step_event_values,
                                                    windows_of)
 from friction_drive_axis.errors import CommandRejectedError
 from friction_drive_axis.interface import STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS
@@ -21,74 +17,7 @@ from friction_drive_axis.nodes.sequencer.sequencer import StepSequencer
 from friction_drive_axis.timebase import ns_to_s
 import numpy as np
 import pytest
-
-PERIOD_NS = 500_000
-
-
-def config(**overrides) -> AxisConfig:
-    return with_overrides(AxisConfig(), {'sequencer.dwell_s': 0.3, **overrides})
-
-
-class Axis:
-    """Plant + controller + sequencer, tick by tick in the lockstep order (no transport lag)."""
-
-    def __init__(self, cfg: AxisConfig) -> None:
-        self.cfg = cfg
-        self.plant = FrictionDrivePlant(cfg.driver.plant, cfg.shared)
-        self.ctrl = AxisController(cfg.shared, cfg.controller)
-        self.seq = StepSequencer(cfg.shared, cfg.sequencer)
-        self.schedule = SetpointSchedule()
-        self.k = 0
-        self.t_ns, self.y, self.x_true = [], [], []
-        self.setpoints, self.reports, self.finished = [], [], []
-
-    def take(self, actions) -> None:
-        for a in actions:
-            if isinstance(a, SetpointCommand):
-                assert a.time_ns > self.k * PERIOD_NS - PERIOD_NS, 'late set-point'
-                self.setpoints.append(a)
-                self.schedule.push(a.time_ns, a.target_m, a.max_velocity_m_s,
-                                   a.max_acceleration_m_s2)
-            elif isinstance(a, StepReport):
-                self.reports.append(a)
-            else:
-                assert isinstance(a, JobFinished)
-                self.finished.append(a)
-
-    def tick(self) -> None:
-        t_ns = self.k * PERIOD_NS
-        y = self.plant.output()
-        if self.k == 0:
-            self.ctrl.reset(y)
-        self.t_ns.append(t_ns)
-        self.y.append(y)
-        self.take(self.seq.on_sample(t_ns, y))
-        target = self.schedule.advance(t_ns)
-        self.ctrl.set_move_limits(*self.schedule.current_limits)  # as the controller node does
-        u = self.ctrl.update(y, self.ctrl.target_m if target is None else target)
-        self.x_true.append(self.plant.position_m)
-        self.plant.apply(u)
-        self.k += 1
-
-    def run(self, seconds: float) -> None:
-        for _ in range(round(seconds * 1e9 / PERIOD_NS)):
-            self.tick()
-
-    def until_finished(self, limit_s: float = 10.0) -> JobFinished:
-        n = len(self.finished)
-        for _ in range(round(limit_s * 1e9 / PERIOD_NS)):
-            self.tick()
-            if len(self.finished) > n:
-                return self.finished[-1]
-        raise AssertionError('job did not finish')
-
-    def start(self, method, *args):
-        started, actions = getattr(self.seq, method)(*args)
-        self.take(actions)
-        return started
-
-    def mean_y(self, seconds: float) -> float:
-        return float(np.mean(self.y[-round(seconds * 1e9 / PERIOD_NS):]))
+from sequencer_axis import Axis, config, PERIOD_NS
 
 
 def same_metrics(a: StepMetrics, b: StepMetrics) -> bool:
@@ -268,58 +197,6 @@ def test_zero_and_non_finite_steps_are_rejected():
         with pytest.raises(CommandRejectedError, match='finite and non-zero'):
             seq.start_run()
         assert not seq.busy and seq.setpoint_m is None
-
-
-def test_move_to_goes_to_the_absolute_target():
-    axis = Axis(config())
-    axis.run(0.05)
-    axis.start('start_move', 200e-9)
-    done = axis.until_finished()
-    [report] = done.reports
-    assert report.kind == 'move' and report.target_m == 200e-9
-    assert done.success and abs(axis.mean_y(0.02) - 200e-9) < 0.1 * 200e-9  # settling band
-    axis.run(0.3)
-    assert abs(axis.mean_y(0.02) - 200e-9) < 5e-9
-
-
-def test_a_far_move_to_approaches_on_the_profile_with_less_overshoot():
-    """A 1 um ~/move_to: the set-point carries the move profile; a step overshoots more."""
-    def move(**overrides):
-        axis = Axis(config(**overrides))
-        axis.run(0.05)
-        started = axis.start('start_move', 1e-6)
-        done = axis.until_finished()
-        [report] = done.reports
-        k0 = round(report.command_stamp_ns / PERIOD_NS)
-        peak = max(axis.x_true[k0:]) - 1e-6
-        return started, done, axis.setpoints[-1], peak
-    started, done, sp, peak = move()
-    c = config().sequencer
-    assert (sp.max_velocity_m_s, sp.max_acceleration_m_s2) == (
-        c.move_max_velocity_m_s, c.move_max_acceleration_m_s2)
-    assert 'on the move profile' in started.message
-    assert done.success and 'in position' in done.message and 'resolved' in done.message
-    step_started, step_done, step_sp, step_peak = move(**{'sequencer.move_profile_min_m': 0.0})
-    assert (step_sp.max_velocity_m_s, step_sp.max_acceleration_m_s2) == (0.0, 0.0)
-    assert 'profile' not in step_started.message
-    assert peak < 0.3 * step_peak and step_peak > 30e-9  # true overshoot: ~8 nm against ~70
-    # below the threshold a move stays a step
-    axis = Axis(config())
-    axis.run(0.05)
-    axis.start('start_move', 200e-9)
-    assert axis.setpoints[-1].max_velocity_m_s == 0.0
-
-
-def test_a_step_inside_the_noise_band_prints_no_timing():
-    """2 nm with the 16 nm encoder: no t90 and no settling time as numbers, never 'settled 0.0'."""
-    axis = Axis(config(**{'sequencer.step_size_m': 2e-9}))
-    axis.run(0.3)
-    axis.start('start_step', +1)
-    done = axis.until_finished()
-    assert 't90 n/m' in done.message or 't90 n.s.' in done.message, done.message
-    assert 'settling not measurable (band +-2.42 nm not narrower than half the step)' in \
-        done.message
-    assert 'settled 0.0' not in done.message and 'window +-2.42 nm not narrower' in done.message
 
 
 def test_a_step_that_cannot_settle_times_out():
