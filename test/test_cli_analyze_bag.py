@@ -41,7 +41,7 @@ def test_table_and_json(bags, capsys):
     assert lines[1].split()[:5] == ['plan', 'step', 'ctrl', 'cut', 'size']
     assert len([line for line in lines if line.strip().endswith('same')]) == 3
     assert 'pid+imc: 3 steps; 3 significant, 3 accurate, 3 resolved; median' in out
-    assert 'true jitter at rest' in out
+    assert 'true jitter at rest' in out and 'resolution floor' in out
     code, out, err = run(capsys, bags / 'imc', '--json')
     data = json.loads(out)
     assert code == 0 and data['bag']['step_source'] == 'step_events'
@@ -55,6 +55,9 @@ def test_table_and_json(bags, capsys):
     assert all(1e-10 < s['true_jitter_rms_m'] < 5e-9 and 0.0 < s['true_delay_s'] < 0.03
                for s in data['steps'])
     assert data['comparison'] is None  # one controller only
+    floor = data['resolution_floor']
+    assert floor['window_samples'] == 400 and 0.4e-9 < floor['configured_m'] < 0.7e-9
+    assert 0.0 < floor['measured_m']['pid+imc'] < 2e-9
     code, out, _ = run(capsys, bags / 'imc', '--json', '--ignore-events')
     ignored = json.loads(out)
     assert ignored['bag']['step_source'] == 'setpoints'

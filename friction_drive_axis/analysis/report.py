@@ -27,9 +27,10 @@ from friction_drive_axis.analysis.step_table import (fixed, LEGEND, metric_cells
 from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep
 from friction_drive_axis.analysis.timing import RecordedTiming
 from friction_drive_axis.core.config.axis import AxisConfig
-from friction_drive_axis.core.steps.summary import format_comparison
+from friction_drive_axis.core.steps.summary import format_comparison, metrics_floor
 from friction_drive_axis.timebase import ns_to_s
 from matplotlib.figure import Figure
+import numpy as np
 
 STEP_COLUMNS = ('plan_id', 'step_id', 'kind', 'controller', 'time_s', 'window_end_s', 'aborted',
                 'faulted')
@@ -62,6 +63,36 @@ def format_configuration(c: Dict[str, Any]) -> str:
             f'{c["encoder_preset"]} (sigma {c["encoder_noise_std_m"] * 1e9:.3g} nm, counts '
             f'{c["encoder_resolution_m"] * 1e9:g} nm), {c["dac_bits"]}-bit DAC, friction '
             f'{c["friction"]}')
+
+
+def floor_data(analysis: Analysis) -> Optional[Dict[str, Any]]:
+    """
+    Return the resolution floor of the run's steps: configured, and measured per controller.
+
+    For the median dwell of the analyzed steps: ``configured_m`` from the encoder noise alone,
+    ``measured_m`` per controller from the median standard error of the shifts measured.
+    """
+    config = analysis.run.config
+    if config is None or not analysis.steps:
+        return None
+    dwell = float(np.median([ns_to_s(s.window_end_ns - s.time_ns) for s in analysis.steps]))
+    floor = metrics_floor(config.sequencer.metrics, config.shared, dwell)
+    return {'dwell_s': dwell, 'window_samples': floor.window_samples, 'alpha': floor.alpha,
+            'configured_m': floor.configured_m,
+            'measured_m': {c: floor.measured_m(s['median_shift_se_m'])
+                           for c, s in analysis.summaries().items()}}
+
+
+def format_floor(f: Optional[Dict[str, Any]]) -> str:
+    """Return the resolution floor as one line for people (empty without one)."""
+    if not f:
+        return ''
+    measured = ', '.join(f'{c} {fixed(v, 1e9, 0, 3).strip()} nm'
+                         for c, v in f['measured_m'].items() if c != 'all')
+    return (f'resolution floor (one-sided alpha {f["alpha"]:g}, steady states of '
+            f'{f["window_samples"]} samples, dwell {f["dwell_s"]:g} s): '
+            f'{fixed(f["configured_m"], 1e9, 0, 3).strip()} nm from the encoder noise alone; '
+            f'with the noise measured: {measured}')
 
 
 def step_data(step: AnalyzedStep) -> Dict[str, Any]:
@@ -104,6 +135,7 @@ def report_data(analysis: Analysis, timing: RecordedTiming,
         'steps': [step_data(s) for s in analysis.steps],
         'summary': analysis.summaries(),
         'comparison': analysis.comparison(),
+        'resolution_floor': floor_data(analysis),
         'delay_removed_fraction': analysis.delay_removed_fraction(),
         'timing': timing.summary(),
     }
@@ -171,6 +203,9 @@ def format_summary(analysis: Analysis) -> str:
     comparison = analysis.comparison()
     if comparison is not None:
         lines.append(format_comparison(comparison))
+    floor = format_floor(floor_data(analysis))
+    if floor:
+        lines.append(floor)
     return '\n'.join(lines)
 
 
@@ -281,6 +316,9 @@ def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: D
     parts.append('<p>Medians take the complete steps (aborted and faulted ones are left out); '
                  'delta-t, t50 and overshoot only steps whose move is significant and wider '
                  'than twice its noise band; (n) is the number of steps behind each median.</p>')
+    floor = format_floor(data['resolution_floor'])
+    if floor:
+        parts.append(f'<p>{html.escape(floor)}</p>')
     comparison = data['comparison']
     if comparison is not None:
         text = html.escape(format_comparison(comparison)).replace('\n', '<br>')

@@ -29,9 +29,7 @@ from friction_drive_axis.core.config.schema import to_flat
 from friction_drive_axis.core.control.tuning import TUNED_PID
 from friction_drive_axis.core.simulation.study import CaseResult, compare, CONTROLLERS, run_case
 from friction_drive_axis.core.steps.plans import make_plan, PATTERNS, step_sizes
-from friction_drive_axis.core.steps.resolution import (batch_count, critical_value,
-                                                       resolution_floor_m, steady_state_samples)
-from friction_drive_axis.core.steps.summary import format_comparison
+from friction_drive_axis.core.steps.summary import format_comparison, metrics_floor
 from friction_drive_axis.errors import AxisError
 
 PROG = 'simulate'
@@ -123,18 +121,10 @@ def resolution_floor(config: AxisConfig, case: CaseResult) -> Dict[str, float]:
     the plan's dwell: ``configured_m`` on white encoder noise, ``measured_m`` with the median
     standard error of the shifts this run measured (encoder noise and the carriage's jitter).
     """
-    m = config.sequencer.metrics
-    n = steady_state_samples(config.sequencer.dwell_s, m.steady_state_fraction,
-                             config.shared.dt_s)
-    noise = config.shared.encoder.effective[0]
-    dt = config.shared.dt_s
-    b = batch_count(n, m.significance_batches, m.min_batch_samples(dt))
-    crit = critical_value(m.significance_alpha, b, b)
-    return {'configured_m': resolution_floor_m(noise, n, n, m.significance_alpha,
-                                               m.significance_batches,
-                                               m.min_batch_samples(dt)),
-            'measured_m': crit * case.summary['median_shift_se_m'], 'window_samples': float(n),
-            'alpha': m.significance_alpha}
+    floor = metrics_floor(config.sequencer.metrics, config.shared, config.sequencer.dwell_s)
+    return {'configured_m': floor.configured_m,
+            'measured_m': floor.measured_m(case.summary['median_shift_se_m']),
+            'window_samples': float(floor.window_samples), 'alpha': floor.alpha}
 
 
 def format_summary(case: CaseResult) -> str:

@@ -152,3 +152,26 @@ def resolution_floor_m(noise_std_m: float, n_before: int, n_after: int, alpha: f
 def steady_state_samples(dwell_s: float, fraction: float, dt_s: float) -> int:
     """Return the samples of the steady-state window of a step of ``dwell_s`` [s]."""
     return max(0, math.ceil(round(fraction * dwell_s / dt_s, 9)))
+
+
+@dataclass(frozen=True)
+class Floor:
+    """The resolution floor between two steady states of a dwell: configured and measured."""
+
+    configured_m: float   #: from the encoder noise alone (white)
+    critical_t: float     #: the test's critical value for these windows
+    window_samples: int   #: samples of each steady-state window
+    alpha: float
+
+    def measured_m(self, shift_se_m: float) -> float:
+        """Return the floor a measured standard error of the shift implies [m]."""
+        return self.critical_t * shift_se_m
+
+
+def resolution_floor(noise_std_m: float, dwell_s: float, dt_s: float, fraction: float,
+                     alpha: float, batches: int, min_batch_samples: int) -> Floor:
+    """Return the floor of a step between two steady-state windows of ``dwell_s``."""
+    n = steady_state_samples(dwell_s, fraction, dt_s)
+    b = batch_count(n, batches, min_batch_samples)
+    return Floor(resolution_floor_m(noise_std_m, n, n, alpha, batches, min_batch_samples),
+                 critical_value(alpha, b, b), n, alpha)

@@ -18,8 +18,11 @@ caller adds its own flags, e.g. a parameter change between the runs compared).
 import math
 from typing import Dict, List, Optional, Sequence
 
+from friction_drive_axis.core.config.sequencer import MetricsConfig
+from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.steps.metrics import (in_position_measurable, StepMetrics, timed,
                                                     true_timed)
+from friction_drive_axis.core.steps.resolution import Floor, resolution_floor
 from friction_drive_axis.core.steps.settling import BAND_TOO_WIDE, NOT_SETTLED
 import numpy as np
 
@@ -94,6 +97,13 @@ def summarize(metrics: Sequence[StepMetrics], aborted: Optional[Sequence[bool]] 
             out[f'median_{key}'] = _median(values)
             out[f'n_{key}'] = float(len(values))
     return out
+
+
+def metrics_floor(config: MetricsConfig, shared: SharedConfig, dwell_s: float) -> Floor:
+    """Return the resolution floor of steps of ``dwell_s`` with these metric settings."""
+    return resolution_floor(shared.encoder.effective[0], dwell_s, shared.dt_s,
+                            config.steady_state_fraction, config.significance_alpha,
+                            config.significance_batches, config.min_batch_samples(shared.dt_s))
 
 
 def compare_controllers(pid: Dict[str, float], imc: Dict[str, float],
