@@ -244,3 +244,14 @@ def test_cut_and_faulted_steps_are_counted_and_left_out(bags):
     [(begin, end)] = disabled_spans(analysis.run, sig)
     assert begin == js.stamp_ns[k] and end == js.stamp_ns[k + 200]
     assert run_figure(analysis) is not None  # the span is drawn
+
+
+def test_unreadable_step_events_fall_back_to_the_set_points(bags):
+    """Events of an older sequencer (other keys): the steps come from the set-points."""
+    _, runs = bags
+    run = runs['pid']
+    old = [replace(e, values={k: v for k, v in e.values.items() if k != 'shift_m'})
+           for e in run.step_events]
+    analysis = analyze_run(replace(run, step_events=old), nominal=False)
+    assert analysis.source == 'setpoints' and len(analysis.steps) == len(SIZES)
+    assert any('found from the set-points' in n for n in analysis.notes)

@@ -160,14 +160,17 @@ def analyze_run(run: RecordedRun, ignore_events: bool = False, nominal: bool = T
         notes.append(f'the driver time base restarted {len(signals) - 1} time(s): '
                      f'{len(signals)} segments analyzed separately')
     use_events = bool(run.step_events) and not ignore_events
+    plans = plans_from_events(run, signals, notes) if use_events else []
+    if use_events and not plans:  # e.g. a bag of an older sequencer: other event keys
+        notes.append('no step event could be read: the steps are found from the set-points')
+        use_events = False
     if use_events:
-        plans = plans_from_events(run, signals, notes)
         source = interface.STEP_EVENTS
     else:
         plans = plans_from_setpoints(run, config, signals, notes)
         source = 'setpoints'
     steps: List[AnalyzedStep] = []
-    plan_configs: Dict[int, AxisConfig] = {}
+    plan_configs: Dict[int, tuple] = {}
     cache: Dict[tuple, List[StepMetrics]] = {}
     changes = relevant_changes(run.namespace, run.parameter_changes)
     for seg, reports in plans:
