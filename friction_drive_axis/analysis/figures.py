@@ -21,7 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep, disabled_spans
 from friction_drive_axis.analysis.time_bases import Signals
 from friction_drive_axis.analysis.timing import RecordedTiming
-from friction_drive_axis.core.steps.metrics import centred_average
+from friction_drive_axis.core.steps.metrics import centred_average, timed
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 from matplotlib.figure import Figure
 import numpy as np
@@ -151,11 +151,13 @@ def overlay_figure(analysis: Analysis, title: str = '') -> Figure:
             ax.plot(t * MS, mean * sizes[0] * NM, lw=1.5, color='k', label='mean')
         for size in sizes:
             ax.axhline(size * NM, color='k', lw=0.8, ls='--')
-        t50 = [s.metrics.t50_s for s in steps if math.isfinite(s.metrics.t50_s)]
+        t50 = [s.metrics.t50_s for s in steps
+               if timed(s.metrics) and math.isfinite(s.metrics.t50_s)]
         if t50:
             ax.axvline(np.median(t50) * MS, color='k', lw=0.8, ls=':',
                        label=f'median t50 {np.median(t50) * MS:.1f} ms')
-        delays = [s.metrics.delay_s for s in steps if math.isfinite(s.metrics.delay_s)]
+        delays = [s.metrics.delay_s for s in steps
+                  if timed(s.metrics) and math.isfinite(s.metrics.delay_s)]
         if delays:
             ax.plot([], [], ' ', label=f'median delta-t {np.median(delays) * MS:.1f} ms')
         ax.set_title(f'{controller}: {len(steps)} steps aligned at the step time')
@@ -202,9 +204,11 @@ def compare_figure(groups: Sequence[Tuple[str, Analysis, List[AnalyzedStep]]],
         color = COLORS.get(steps[0].controller, None)
         ax.plot(t * MS, mean, lw=1.2, label=label, color=color)
         labels.append(label)
-        d = [s.metrics.delay_s for s in steps if math.isfinite(s.metrics.delay_s)]
+        d = [s.metrics.delay_s for s in steps
+             if timed(s.metrics) and math.isfinite(s.metrics.delay_s)]
         delays.append(np.median(d) * MS if d else math.nan)
-        v = [s.metrics.t50_s for s in steps if math.isfinite(s.metrics.t50_s)]
+        v = [s.metrics.t50_s for s in steps
+             if timed(s.metrics) and math.isfinite(s.metrics.t50_s)]
         t50s.append(np.median(v) * MS if v else math.nan)
     ax.axhline(1.0, color='k', lw=0.8, ls='--')
     ax.axhline(0.5, color='k', lw=0.5, ls=':')

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import math
 from typing import List, Optional, Tuple, Union
 
+from friction_drive_axis.core.steps.metrics import timed
 from friction_drive_axis.core.steps.report import (format_length, format_ms, format_step_reply,
                                                    StepReport)
 import numpy as np
@@ -152,7 +153,8 @@ class Job:
         significant = sum(r.metrics.significant for r in reports)
         accurate = sum(r.metrics.accurate for r in reports)
         settled = sum(math.isfinite(r.metrics.settling_time_s) for r in reports)
-        t90 = [r.metrics.t90_s for r in reports if math.isfinite(r.metrics.t90_s)]
+        t90 = [r.metrics.t90_s for r in reports
+               if timed(r.metrics) and math.isfinite(r.metrics.t90_s)]
         median = format_ms(float(np.median(t90))) if t90 else 'n/a'
         return resolved == len(reports), (
             f'plan {self.plan_id} done: {len(reports)} steps, {resolved} resolved '
