@@ -47,7 +47,7 @@ class MetricsConfig(Section):
     significance_batch_min_s: float = param(0.03, 'Shortest batch: a shorter window is cut '
                                             'into fewer batches (at least 2)', unit='s',
                                             low=0.0, high=10.0)
-    accuracy_fraction: float = param(0.1, 'Accurate: |achieved - commanded move| <= max(this '
+    accuracy_fraction: float = param(0.1, 'Accurate: |steady-state mean - target| <= max(this '
                                      'fraction of the step, accuracy_standard_errors SE)',
                                      low=0.0, high=1.0)
     accuracy_standard_errors: float = param(3.0, 'Standard errors of the steady-state mean '

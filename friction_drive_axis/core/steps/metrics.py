@@ -13,10 +13,10 @@ Every step is timed from its set-point change and measured relative to the pre-s
 * ``overshoot_m`` / ``overshoot_pct``: largest excursion past the target in the step's direction;
 * steady state over the last ``steady_state_fraction`` of the dwell: mean, error mean and RMS
   against the target, standard deviation;
-* ``shift_m`` (the achieved move: steady-state mean minus the mean before, the previous step's
-  steady state or the ``before_window_s`` before a plan's first step), ``shift_se_m``,
-  ``p_value``,
-  ``significant``, ``accurate`` and ``resolved = significant and accurate``
+* ``shift_m`` (the move: steady-state mean minus the mean before, the previous step's steady
+  state or the ``before_window_s`` before a plan's first step), ``shift_se_m``, ``p_value``,
+  ``significant`` (the move is real), ``accurate`` (the steady state is where the step was
+  sent) and ``resolved = significant and accurate``
   (:mod:`~friction_drive_axis.core.steps.resolution`);
 * ``delay_s`` (Delta-t): ``t50 - t50`` of the same controller on the frictionless plant, when a
   nominal run is supplied.
@@ -239,7 +239,8 @@ def step_metrics(ctx: _Context, step: StepWindow, before: Optional[WindowMean]
     test = shift_test(before, steady, direction, config.significance_alpha)
     tolerance = accuracy_tolerance_m(size, steady, config.accuracy_fraction,
                                      config.accuracy_standard_errors)
-    accurate = bool(abs(test.shift_m - size) <= tolerance)
+    # where it was sent: the steady-state mean against the target (the commanded position)
+    accurate = bool(abs(steady.mean - step.target_m) <= tolerance)
     metrics = StepMetrics(
         0, step.time_s, size, direction, False, y0, step.target_m, t10, t50, t90, t90 - t10,
         settle, band, note, in_position, window, over,

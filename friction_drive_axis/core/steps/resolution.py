@@ -23,9 +23,13 @@ state. Two questions, answered separately and both required for ``resolved``:
   of the 16 nm encoder's noise (``test_core_metrics.py``), 6 % with 25 ms; 8 batches give 5 %
   more power but leak more (4.5 % and 9.5 % there);
 * **accurate** -- did it go where it was sent? ``|achieved - commanded| <= max(fraction x |s|,
-  k x SE)``, with the achieved move the shift of the means, ``fraction`` =
-  ``metrics.accuracy_fraction`` (10 %) and ``k`` standard errors of the step's window mean
-  (``metrics.accuracy_standard_errors``, 3). PID's slow pre-rolling creep shows here.
+  k x SE)``: the steady-state mean against the step's target (the commanded position), with
+  ``fraction`` = ``metrics.accuracy_fraction`` (10 %) of the step and ``k`` standard errors of
+  the step's window mean (``metrics.accuracy_standard_errors``, 3). PID's slow pre-rolling
+  creep shows here, step after step (a staircase that lags its targets by a constant
+  shortfall moves by full steps after the first, yet never arrives), and a step that started
+  while the axis was still moving (a plan right after a controller switch) is judged by where
+  it ended.
 
 The *floor* is the smallest step the test detects half of the time on white encoder noise of
 ``sigma`` with windows of ``n_before`` and ``n_after`` samples: ``t_(1-alpha) sigma sqrt(1/n_b
