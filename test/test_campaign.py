@@ -36,6 +36,21 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     assert summary['pid']['median_delay_s'] >= 0.100
     assert summary['pid+imc']['resolved_fraction'] == 1.0
     assert [c['pattern'] for c in metrics['campaign']['cases']] == ['reverse']
+    # the sim driver's true state is recorded and the report takes the true metrics from it:
+    # the IMC's price (the carriage's jitter at rest) next to its gain
+    topics = metrics['bag']['topics']
+    # (a reader matched after tick 0 misses the first samples: the driver publishes the true
+    # state while someone listens, checked every 10 ms, and waits at tick 0 only for the
+    # true-state readers it has discovered by then)
+    truth, states = (topics[f'/axis_demo/{t}']['count']
+                     for t in ('axis_driver/sim/true_state', 'joint_states'))
+    assert 0.9 * states <= truth <= states
+    assert all(st['true_jitter_rms_m'] is not None and st['true_jitter_rms_m'] > 0.0
+               for st in metrics['steps'])
+    [case] = metrics['campaign']['cases']
+    assert case['imc_true_jitter_rms_m'] > case['pid_true_jitter_rms_m'] > 0.0
+    assert metrics['comparison']['delay_removed_fraction'] >= 0.90
+    assert metrics['configuration']['imc_cutoff_hz'] == 300.0
     # every step's live metrics (the sequencer) equal the ones recomputed from the bag
     differing = [(st['plan_id'], st['step_id'], st['mismatches']) for st in metrics['steps']
                  if not st['matches_live']]
@@ -44,6 +59,7 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     html = (run / 'report.html').read_text()
     assert html.count('data:image/png;base64,') >= len(FIGURES)
     assert 'IMC removes' in text and '[campaign] run 2/2: pid+imc' in text
+    assert 'IMC jit nm' in text and 'for a true jitter at rest of' in text
 
 
 def test_an_interrupted_campaign_says_so_reports_what_it_recorded_and_cleans_up(

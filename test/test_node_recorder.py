@@ -187,6 +187,8 @@ def test_lockstep_run_recomputed_from_the_bag_equals_the_live_metrics(
     recomputed = report['steps']
     assert len(recomputed) == len(live) == 4
     for got, want in zip(recomputed, sorted(live, key=lambda r: r.step_id)):
+        # (seconds as everything times samples: ns_to_s, not ns * 1e-9, which differs in the
+        # last bit for some stamps)
         assert (got['time_s'], got['window_end_s']) == (ns_to_s(want.command_stamp_ns),
                                                         ns_to_s(want.window_end_ns))
         expected = jsonable(want.metrics.as_dict())

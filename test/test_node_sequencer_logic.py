@@ -4,14 +4,10 @@ import copy
 from dataclasses import fields
 import math
 
-from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
-from friction_drive_axis.core.control.controller import AxisController
-from friction_drive_axis.core.control.setpoints import SetpointSchedule
-from friction_drive_axis.core.plant.model import FrictionDrivePlant
-from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics
+from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, TRUE_FIELDS
 from friction_drive_axis.core.steps.report import (format_length, format_step_reply,
-                                                   parse_step_event, step_event_values, StepReport,
+                                                   parse_step_event, step_event_values,
                                                    windows_of)
 from friction_drive_axis.errors import CommandRejectedError
 from friction_drive_axis.interface import STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS
@@ -21,71 +17,7 @@ from friction_drive_axis.nodes.sequencer.sequencer import StepSequencer
 from friction_drive_axis.timebase import ns_to_s
 import numpy as np
 import pytest
-
-PERIOD_NS = 500_000
-
-
-def config(**overrides) -> AxisConfig:
-    return with_overrides(AxisConfig(), {'sequencer.dwell_s': 0.3, **overrides})
-
-
-class Axis:
-    """Plant + controller + sequencer, tick by tick in the lockstep order (no transport lag)."""
-
-    def __init__(self, cfg: AxisConfig) -> None:
-        self.cfg = cfg
-        self.plant = FrictionDrivePlant(cfg.driver.plant, cfg.shared)
-        self.ctrl = AxisController(cfg.shared, cfg.controller)
-        self.seq = StepSequencer(cfg.shared, cfg.sequencer)
-        self.schedule = SetpointSchedule()
-        self.k = 0
-        self.t_ns, self.y = [], []
-        self.setpoints, self.reports, self.finished = [], [], []
-
-    def take(self, actions) -> None:
-        for a in actions:
-            if isinstance(a, SetpointCommand):
-                assert a.time_ns > self.k * PERIOD_NS - PERIOD_NS, 'late set-point'
-                self.setpoints.append(a)
-                self.schedule.push(a.time_ns, a.target_m)
-            elif isinstance(a, StepReport):
-                self.reports.append(a)
-            else:
-                assert isinstance(a, JobFinished)
-                self.finished.append(a)
-
-    def tick(self) -> None:
-        t_ns = self.k * PERIOD_NS
-        y = self.plant.output()
-        if self.k == 0:
-            self.ctrl.reset(y)
-        self.t_ns.append(t_ns)
-        self.y.append(y)
-        self.take(self.seq.on_sample(t_ns, y))
-        target = self.schedule.advance(t_ns)
-        u = self.ctrl.update(y, self.ctrl.target_m if target is None else target)
-        self.plant.apply(u)
-        self.k += 1
-
-    def run(self, seconds: float) -> None:
-        for _ in range(round(seconds * 1e9 / PERIOD_NS)):
-            self.tick()
-
-    def until_finished(self, limit_s: float = 10.0) -> JobFinished:
-        n = len(self.finished)
-        for _ in range(round(limit_s * 1e9 / PERIOD_NS)):
-            self.tick()
-            if len(self.finished) > n:
-                return self.finished[-1]
-        raise AssertionError('job did not finish')
-
-    def start(self, method, *args):
-        started, actions = getattr(self.seq, method)(*args)
-        self.take(actions)
-        return started
-
-    def mean_y(self, seconds: float) -> float:
-        return float(np.mean(self.y[-round(seconds * 1e9 / PERIOD_NS):]))
+from sequencer_axis import Axis, config, PERIOD_NS
 
 
 def same_metrics(a: StepMetrics, b: StepMetrics) -> bool:
@@ -140,7 +72,7 @@ def test_single_step_window_ends_after_the_settle_plus_a_steady_state_hold(stepp
     m = axis.seq.config.metrics
     for report in axis.reports:
         length = (report.window_end_ns - report.command_stamp_ns) * 1e-9
-        confirmed = report.metrics.settling_time_s + m.settle_dwell_s
+        confirmed = report.metrics.in_position_s + m.in_position_dwell_s
         assert length >= confirmed / (1.0 - m.steady_state_fraction) - 1e-12
         assert length >= m.baseline_s / m.steady_state_fraction - 1e-12
         assert length < max(confirmed / (1.0 - m.steady_state_fraction),
@@ -158,10 +90,15 @@ def test_single_step_metrics_equal_the_analysis_of_the_whole_recording(stepped_a
 def test_reply_line_holds_the_metrics(stepped_axis):
     axis, _, (_, done_f, _), _ = stepped_axis
     m = axis.reports[0].metrics
+    assert math.isfinite(m.settling_time_s) and m.resolved  # this fixture's step
     assert done_f.message == (
         f'+25.0 nm (target {format_length(axis.reports[0].target_m)}): '
-        f't90 {m.t90_s * 1e3:.1f} ms, settled {m.settling_time_s * 1e3:.1f} ms, '
-        f'ss RMS {m.steady_state_error_rms_m * 1e9:.1f} nm, resolved')
+        f'in position {m.in_position_s * 1e3:.1f} ms, t90 {m.t90_s * 1e3:.1f} ms, '
+        f'settled {m.settling_time_s * 1e3:.1f} ms (last exit from '
+        f'+-{format_length(m.settling_band_m)}), '
+        f'ss error {format_length(m.steady_state_error_mean_m, True)}, '
+        f'ss RMS {format_length(m.steady_state_error_rms_m)}, '
+        f'resolved (moved {format_length(m.shift_m, True)} +- {format_length(m.shift_se_m)})')
 
 
 @pytest.fixture(scope='module')
@@ -183,7 +120,8 @@ def test_run_reports_every_step_with_the_plan_metrics(run_axis):
     assert np.all(np.diff(stamps) == 600 * PERIOD_NS)
     assert [r.window_end_ns for r in axis.reports] == stamps[1:] + [stamps[-1] + 600 * PERIOD_NS]
     assert [s.time_ns for s in axis.setpoints] == stamps
-    assert all(r.metrics.resolved and r.settled for r in axis.reports)
+    assert all(r.metrics.resolved and math.isfinite(r.metrics.settling_time_s)
+               and r.in_position for r in axis.reports)
     assert [r.metrics.first_after_reversal for r in axis.reports] == [False, True, True, True]
     full = full_analysis(axis, axis.reports)
     for report, reference in zip(axis.reports, full):
@@ -261,18 +199,6 @@ def test_zero_and_non_finite_steps_are_rejected():
         assert not seq.busy and seq.setpoint_m is None
 
 
-def test_move_to_goes_to_the_absolute_target():
-    axis = Axis(config())
-    axis.run(0.05)
-    axis.start('start_move', 200e-9)
-    done = axis.until_finished()
-    [report] = done.reports
-    assert report.kind == 'move' and report.target_m == 200e-9
-    assert done.success and abs(axis.mean_y(0.02) - 200e-9) < 0.1 * 200e-9  # settling band
-    axis.run(0.3)
-    assert abs(axis.mean_y(0.02) - 200e-9) < 5e-9
-
-
 def test_a_step_that_cannot_settle_times_out():
     cfg = config(**{'sequencer.settle_timeout_s': 0.2})
     seq = StepSequencer(cfg.shared, cfg.sequencer)
@@ -288,9 +214,12 @@ def test_a_step_that_cannot_settle_times_out():
             break
     [done] = finished
     [report] = done.reports
-    assert not done.success and report.timed_out and not report.settled
+    ss_error = report.metrics.steady_state_error_mean_m
+    assert not done.success and report.timed_out and not report.in_position
     assert report.window_end_ns - report.command_stamp_ns == 400 * PERIOD_NS
-    assert 'not settled' in done.message and 'timed out after 0.2 s' in done.message
+    assert f'not in position after 0.2 s (error {format_length(ss_error, True)}, window' \
+        in done.message
+    assert 'timed out after 0.2 s' in done.message
     assert 'NOT resolved' in done.message
 
 
@@ -336,11 +265,12 @@ def test_step_event_round_trip(stepped_axis):
     keys = [k for k, _ in values]
     assert keys[:len(STEP_EVENT_KEYS)] == list(STEP_EVENT_KEYS)
     assert set(STEP_EVENT_WINDOW_KEYS) <= set(keys) and len(keys) == len(set(keys))
-    assert {f.name for f in fields(StepMetrics)} <= set(keys)
+    assert {f.name for f in fields(StepMetrics)} - set(TRUE_FIELDS) <= set(keys)
+    assert not set(TRUE_FIELDS) & set(keys)  # the sequencer does not know the true position
     parsed = parse_step_event(dict(values))
     assert step_event_values(parsed) == values
     assert parsed.metrics.t90_s == report.metrics.t90_s  # repr() round-trips exactly
-    assert dict(values)['settle_stamp_ns'] == str(report.settle_stamp_ns)
+    assert dict(values)['in_position_stamp_ns'] == str(report.in_position_stamp_ns)
     with pytest.raises(ValueError, match='without'):
         parse_step_event({k: v for k, v in values if k != 'plan_id'})
     assert format_step_reply(parsed) == format_step_reply(report)
