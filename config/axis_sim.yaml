@@ -55,6 +55,7 @@
 /**/axis_controller:
   ros__parameters:
     stale_timeout_s: 0.05
+    setpoint_horizon_s: 60.0    # set-points stamped farther ahead are refused
     pid:                        # 2 kHz design: 45 Hz crossover, 53.6 deg (45.4 with 1 sample delay)
       kp_n_per_m: 236.0e+3
       ki_n_per_m_s: 4.45e+6

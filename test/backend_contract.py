@@ -121,10 +121,19 @@ class BackendContract:
             backend.write_command(0.0, 0.0)
         assert backend.read().tick == first + 3
 
-    def test_watchdog_arms_at_first_command_and_trips(self, backend):
+    def test_watchdog_arms_at_enable_and_trips(self, backend):
         backend.open()
+        backend.enable(5.0)
+        assert not backend.check_watchdog(5.0 + 0.5 * WATCHDOG_S)
+        assert backend.check_watchdog(5.0 + 1.5 * WATCHDOG_S), 'armed at enable, no command'
+        assert backend.fault == 'watchdog'
+        backend.reset_fault()
+        backend.enable(5.0, first_command_s=10 * WATCHDOG_S)  # a longer wait for the first
+        assert not backend.check_watchdog(5.0 + 5 * WATCHDOG_S)
+        assert backend.check_watchdog(5.0 + 11 * WATCHDOG_S)
+        backend.reset_fault()
         backend.enable()
-        assert not backend.check_watchdog(100.0), 'unarmed watchdog must not trip'
+        assert not backend.check_watchdog(100.0), 'enable without a time: armed at a command'
         backend.feed_watchdog(10.0)
         backend.write_command(1.0, 10.0)
         assert not backend.check_watchdog(10.0 + 0.5 * WATCHDOG_S)
@@ -132,7 +141,7 @@ class BackendContract:
         assert backend.fault == 'watchdog'
         assert not backend.enabled
         assert backend.write_command(1.0, 10.1) == 0.0
-        assert backend.counters['watchdog_trips'] == 1
+        assert backend.counters['watchdog_trips'] == 3
 
     def test_watchdog_trips_inside_write(self, backend):
         backend.open()

@@ -71,8 +71,28 @@ def test_samples_wait_for_the_driver_state_and_duplicates_are_answered_again():
     assert h.answers[1] == h.answers[0]
     assert (h.loop.ctrl.pid.integral, h.loop.ctrl.imc.a_meas) == state
     h.loop.on_sample(PERIOD_NS, 2e-9, 0.2)
-    h.loop.on_sample(0, 2e-9, 0.3)                  # older than the last answered: dropped
-    assert len(h.answers) == 3 and h.loop.counters['out_of_order'] == 1
+    h.loop.on_sample(0, 2e-9, 0.3)                  # older than the last: a new time base
+    assert len(h.answers) == 4 and h.loop.counters['timebase_resets'] == 1
+
+
+def test_a_restarted_driver_is_picked_up_bumplessly():
+    # issue 13 finding 1: a restarted driver counts from 0 again; the controller dropped all
+    # its states as out of order and the enabled axis froze without commands
+    h = Harness()
+    h.loop.on_enabled(True)
+    h.loop.on_setpoint(20 * PERIOD_NS, 1e-6)
+    h.loop.on_setpoint(10**9, 2e-6)                  # still queued at the restart
+    for _ in range(400):
+        h.tick()
+    assert h.loop.ctrl.target_m == 1e-6
+    h.plant.apply(0.0)                               # the restart: time passes, axis moves
+    h.k = 0                                          # the new driver's tick 0
+    y = h.plant.output()
+    forces = [h.tick(y_offset=0.3e-6) for _ in range(2000)]
+    assert h.loop.counters['timebase_resets'] == 1 and len(h.answers) == 2400
+    assert h.loop.ctrl.target_m == pytest.approx(y + 0.3e-6, abs=20e-9)  # measured position
+    assert max(abs(f) for f in forces) < 2.0         # bumpless: no pull back to 1 um
+    assert h.loop.schedule.pending == 0              # the old driver's queue is gone
 
 
 def test_disabled_driver_gets_zero_and_enable_starts_at_the_measured_position():
@@ -89,19 +109,54 @@ def test_disabled_driver_gets_zero_and_enable_starts_at_the_measured_position():
     assert h.loop.counters['enable_resets'] == 1
 
 
-def test_late_setpoint_is_counted_and_a_fault_in_lockstep_only():
-    for mode, fault in (('lockstep', True), ('realtime', False)):
+def test_late_setpoint_is_refused_with_a_reason_and_not_latched():
+    # issue 13 finding 6: a past stamp was applied at once and latched a 'late' fault forever
+    for mode in ('lockstep', 'realtime'):
         h = Harness(**{'shared.clock_mode': mode})
         h.loop.on_enabled(True)
         h.tick()
         h.tick()
-        assert h.loop.on_setpoint(2 * PERIOD_NS, 1e-8)       # on time: the next tick
+        assert h.loop.on_setpoint(2 * PERIOD_NS, 1e-8) is None  # on time: the next tick
         h.tick()
-        assert h.loop.ctrl.target_m == 1e-8 and not h.loop.late_fault
-        assert not h.loop.on_setpoint(PERIOD_NS, 2e-8)       # already computed: late
-        assert h.loop.counters['late_setpoints'] == 1 and h.loop.late_fault is fault
+        assert h.loop.ctrl.target_m == 1e-8
+        reason = h.loop.on_setpoint(PERIOD_NS, 2e-8)           # already computed: refused
+        assert 'in the past' in reason and h.loop.counters['late_setpoints'] == 1
         h.tick()
-        assert h.loop.ctrl.target_m == 2e-8                  # still takes effect, next tick
+        assert h.loop.ctrl.target_m == 1e-8                    # never applied
+        assert 'refused' in h.loop.refusals_to_report()
+        assert h.loop.refusals_to_report() is None             # reported once, not latched
+        assert h.loop.on_setpoint(h.k * PERIOD_NS, 3e-8) is None
+        h.tick()
+        assert h.loop.ctrl.target_m == 3e-8 and h.loop.refusals_to_report() is None
+
+
+def test_a_future_setpoint_does_not_survive_estop_reset_and_enable():
+    # issue 13 finding 6: a set-point stamped 8 s ahead fired 8 s after a re-enable
+    h = Harness()
+    h.loop.on_enabled(True)
+    for _ in range(10):
+        h.tick()
+    ahead = h.k * PERIOD_NS + 8 * 10**9
+    assert h.loop.on_setpoint(ahead, 2e-6) is None
+    assert h.loop.schedule.pending == 1
+    h.loop.on_enabled(False)                                    # estop (or a fault)
+    assert h.loop.schedule.pending == 0 and h.loop.counters['scope_dropped'] == 1
+    assert 'disabled' in h.loop.on_setpoint(ahead, 2e-6)        # sent while disabled: refused
+    for _ in range(10):
+        h.tick()
+    h.loop.on_enabled(True)                                     # reset_fault + enable
+    while h.k * PERIOD_NS <= ahead + PERIOD_NS:
+        h.tick()
+    assert h.loop.ctrl.target_m == pytest.approx(0.0, abs=20e-9)  # no 2 um jump 8 s later
+
+
+def test_setpoints_beyond_the_horizon_are_refused():
+    h = Harness(**{'controller.setpoint_horizon_s': 1.0})
+    h.loop.on_enabled(True)
+    h.tick()
+    assert h.loop.on_setpoint(10**9, 1e-8) is None              # 1 s ahead: inside
+    assert 'horizon' in h.loop.on_setpoint(10**9 + 2 * PERIOD_NS, 1e-8)
+    assert h.loop.counters['far_setpoints'] == 1 and h.loop.schedule.pending == 1
 
 
 def test_a_restarted_controller_ignores_setpoint_history():

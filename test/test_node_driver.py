@@ -11,7 +11,7 @@ import math
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
 from friction_drive_axis.hardware.sim_backend import SimBackend
-from friction_drive_axis.nodes.driver.servo_loop import REPUBLISH_S, ServoLoop
+from friction_drive_axis.nodes.driver.servo_loop import FIRST_COMMAND_S, REPUBLISH_S, ServoLoop
 import node_helpers as nh
 import pytest
 from sensor_msgs.msg import JointState
@@ -78,11 +78,12 @@ def test_lockstep_free_runs_with_zero_force_while_disabled_and_waits_after_enabl
     assert not h.loop.enable(0.01)  # already enabled
 
 
-def test_watchdog_arms_at_the_first_command_and_trips_on_wall_time():
+def test_watchdog_arms_at_enable_and_trips_on_wall_time():
     h = Harness(**{'driver.watchdog_timeout_s': 0.1})
     h.loop.start(99.9999, enable=True)
-    assert h.loop.watchdog_deadline_s is None
-    assert not h.loop.check_watchdog(100.0)              # waiting for discovery: never trips
+    # armed at the enable: the first command is due within FIRST_COMMAND_S
+    assert h.loop.watchdog_deadline_s == pytest.approx(99.9999 + FIRST_COMMAND_S)
+    assert not h.loop.check_watchdog(100.0)
     h.loop.command(0, 1.0, 100.0)
     # fed with the publish time of the state answered (the next one goes out at 100.0)
     assert h.loop.watchdog_deadline_s == pytest.approx(100.0999)
@@ -99,7 +100,23 @@ def test_watchdog_arms_at_the_first_command_and_trips_on_wall_time():
     with pytest.raises(BackendStateError, match='reset_fault'):
         h.loop.enable(100.3)
     assert h.loop.reset_fault(100.3) == 'watchdog' and not h.backend.enabled
-    assert h.loop.enable(100.4) and h.loop.watchdog_deadline_s is None
+    assert h.loop.enable(100.4)
+    assert h.loop.watchdog_deadline_s == pytest.approx(100.4 + FIRST_COMMAND_S)
+
+
+def test_an_enabled_driver_that_gets_no_command_trips_its_watchdog():
+    # issue 13 finding 1: a restarted driver, enabled at start, whose controller drops its
+    # states, reported "enabled, OK" forever: the watchdog armed only at a first command
+    for lockstep in (True, False):
+        h = Harness(lockstep=lockstep, **{'driver.watchdog_timeout_s': 0.1})
+        h.loop.start(10.0, enable=True)
+        assert not h.loop.check_watchdog(10.0 + FIRST_COMMAND_S - 0.01)
+        assert h.loop.check_watchdog(10.0 + FIRST_COMMAND_S + 0.01)
+        assert h.backend.fault == 'watchdog' and h.enabled == [True, False]
+        # and after a re-enable, too
+        h.loop.reset_fault(20.0)
+        assert h.loop.enable(20.0)
+        assert h.loop.check_watchdog(20.0 + FIRST_COMMAND_S + 0.01)
 
 
 def test_answers_older_than_the_timeout_do_not_keep_the_output_alive():

@@ -115,9 +115,13 @@ class AxisBackend(ABC):
         """Tell whether commands reach the actuator."""
         return self._enabled and self.fault is None
 
-    def enable(self) -> None:
+    def enable(self, now_s: Optional[float] = None, first_command_s: float = 0.0) -> None:
         """
-        Let commands through; the watchdog arms at the first command after this.
+        Let commands through; with ``now_s`` the watchdog arms now, else at the first command.
+
+        :param now_s: monotonic wall time of the enable [s]: a command must arrive within
+            ``max(watchdog_timeout_s, first_command_s)`` of it.
+        :param first_command_s: the longest wait for the first command after the enable [s].
 
         :raises BackendStateError: when closed or while a fault is latched.
         :raises BackendError: the device refused (``_enable``): the fault ``enable refused``
@@ -132,7 +136,8 @@ class AxisBackend(ABC):
             self.trip(f'enable refused: {err}')
             raise
         self._enabled = True
-        self._last_command_s = None
+        self._last_command_s = (None if now_s is None
+                                else now_s + max(0.0, first_command_s - self.watchdog_timeout_s))
 
     def disable(self) -> None:
         """Zero the output from the next period on."""
@@ -182,6 +187,12 @@ class AxisBackend(ABC):
     def feed_watchdog(self, now_s: float) -> None:
         """Note that a command arrived at ``now_s`` (arms the watchdog while enabled)."""
         self._last_command_s = now_s
+
+    @property
+    def watchdog_deadline_s(self) -> Optional[float]:
+        """Wall time at which the watchdog trips while enabled (None: not armed)."""
+        last = self._last_command_s
+        return None if last is None else last + self.watchdog_timeout_s
 
     def check_watchdog(self, now_s: float) -> bool:
         """Trip the watchdog if enabled and no command came for the timeout; True if tripped."""

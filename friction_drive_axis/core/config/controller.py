@@ -69,6 +69,9 @@ class ControllerConfig(Section):
     stale_timeout_s: float = param(0.05, 'Wall time without joint_states before the '
                                    'controller stops commanding', unit='s', low=1e-3,
                                    high=10.0)
+    setpoint_horizon_s: float = param(60.0, 'Farthest a set-point may take effect after the '
+                                      'last sample computed (later ones are refused)',
+                                      unit='s', low=1e-3, high=3600.0)
     pid: PidConfig = section(PidConfig)
     imc: ImcConfig = section(ImcConfig)
     profile: ProfileConfig = section(ProfileConfig)

@@ -9,7 +9,10 @@ topics needs, in the order the offline ``simulate`` uses, so a lockstep ROS run 
   drops set-points stamped before it (the transient-local history a restarted controller
   receives again: applying it would pull the axis back to an old target); a
   repeated stamp (the driver re-published a state) is answered again with the same command
-  without updating the core twice; an older stamp than the last answered is dropped;
+  without updating the core twice; an older stamp than the last answered means the driver's
+  time base changed (a restarted driver counts from 0 again): the loop starts over at that
+  sample as at the first one (reference := measured position, set-point queue dropped,
+  counted in ``timebase_resets``) instead of dropping every sample of the new driver;
 * until the driver's ``enabled`` state is known, samples are buffered (tick 0 is computed with
   the right state); while the driver reports *disabled* the answer is a zero force and the core
   is re-initialised at the measured position every sample; on the change to *enabled* it is
@@ -20,11 +23,14 @@ topics needs, in the order the offline ``simulate`` uses, so a lockstep ROS run 
   the loop; when samples resume the core is reset at the measured position, keeping the held
   force (no jump). In lockstep a resume with the very next stamp means sim time did not run
   meanwhile (the driver waited), so nothing is reset and the run stays exact;
-* a set-point stamped at or before the last computed sample is *late*: counted, a fault in
-  lockstep (reported), counted in realtime; it takes effect at the next sample.
+* set-points are scoped to an enable period (:mod:`.setpoint_scope`): one that is late
+  (stamped at or before the last computed sample), beyond ``setpoint_horizon_s``, or sent
+  while the driver is disabled is refused with the reason (counted, reported, never latched),
+  and every change of the driver's enable state drops the queue.
 
 Whenever the core is re-initialised at the measured position, the target in effect is dropped
-(the reference becomes the measured position); set-points stamped in the future stay queued.
+(the reference becomes the measured position); set-points stamped in the future stay queued
+until the enable state changes.
 """
 
 from collections import Counter, deque
@@ -34,6 +40,8 @@ from friction_drive_axis.core.config.controller import ControllerConfig, transpo
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.control.controller import AxisController
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.nodes.controller.setpoint_scope import refusal, SetpointScope
+from friction_drive_axis.timebase import s_to_ns
 
 #: samples kept while waiting for the driver's enable state
 DEFER_CAPACITY = 1000
@@ -67,6 +75,7 @@ class ControlLoop:
         self.last_stamp_ns: Optional[int] = None
         self.first_stamp_ns: Optional[int] = None
         self.last_late_ns: Optional[int] = None
+        self.scope = SetpointScope()
         self._last_force = 0.0
         self._last_values: Tuple[float, ...] = ()
         #: build the controller_state values (only when someone subscribes to them)
@@ -79,7 +88,14 @@ class ControlLoop:
 
     # -- inputs --------------------------------------------------------------------------------
     def on_enabled(self, enabled: bool) -> None:
-        """Take the driver's enable state; answer the samples buffered until it was known."""
+        """
+        Take the driver's enable state; answer the samples buffered until it was known.
+
+        A change of the state (estop, fault, disable, enable) drops the set-point queue.
+        """
+        if self.driver_enabled is not None and enabled != self.driver_enabled:
+            self.counters['scope_dropped'] += self.schedule.pending
+            self.schedule.clear()
         self.driver_enabled = enabled
         while self._deferred:
             self._compute(*self._deferred.popleft())
@@ -105,9 +121,9 @@ class ControlLoop:
         self._compute(stamp_ns, y, acted_n)
 
     def on_setpoint(self, stamp_ns: int, target_m: float, max_velocity_m_s: float = 0.0,
-                    max_acceleration_m_s2: float = 0.0) -> bool:
+                    max_acceleration_m_s2: float = 0.0) -> Optional[str]:
         """
-        Queue a target effective at ``stamp_ns``; False (and counted) when it is late.
+        Queue a target effective at ``stamp_ns``; return why it was refused (None: queued).
 
         Move limits (velocity, acceleration) other than 0 make the reference approach the
         target on that profile (a ``~/move_to`` of the sequencer); 0, 0: a step.
@@ -117,13 +133,18 @@ class ControlLoop:
         """
         if self.first_stamp_ns is not None and stamp_ns < self.first_stamp_ns:
             self.counters['history_dropped'] += 1
-            return True
-        on_time = self.schedule.push(stamp_ns, target_m, max_velocity_m_s, max_acceleration_m_s2)
+            return None
+        why = refusal(stamp_ns, self.last_stamp_ns, s_to_ns(self.config.setpoint_horizon_s),
+                      self.driver_enabled, self.schedule.pending)
+        if why is not None:
+            self.counters[why.counter] += 1
+            self.scope.refused(why)
+            if why.counter == 'late_setpoints':
+                self.last_late_ns = stamp_ns
+            return why.reason
+        self.schedule.push(stamp_ns, target_m, max_velocity_m_s, max_acceleration_m_s2)
         self.counters['setpoints'] += 1
-        if not on_time:
-            self.counters['late_setpoints'] += 1
-            self.last_late_ns = stamp_ns
-        return on_time
+        return None
 
     def check_stale(self, now_s: float) -> bool:
         """Freeze when no sample came for ``stale_timeout_s``; True when stale."""
@@ -164,9 +185,14 @@ class ControlLoop:
             if stamp_ns == last:  # a re-published state: same answer, core untouched
                 self.counters['duplicates'] += 1
                 self._answer(stamp_ns, self._last_force, self._last_values)
-            else:
-                self.counters['out_of_order'] += 1
-            return
+                return
+            # stamps went back: a new time base (driver restarted); start over at this sample
+            self.counters['timebase_resets'] += 1
+            self.counters['scope_dropped'] += self.schedule.pending
+            self.schedule.clear()
+            self.schedule.now_ns = None
+            last = None
+            self._acting = False
         ctrl = self.ctrl
         # sample boundary: queued changes first
         if self._pending_config is not None:
@@ -179,6 +205,7 @@ class ControlLoop:
         first = last is None
         if first:
             ctrl.reset(y)
+            self.stale = False
             self.first_stamp_ns = stamp_ns
             self._drop_history(stamp_ns)
         elif self.stale:
@@ -215,18 +242,21 @@ class ControlLoop:
         self._answer(stamp_ns, force, values)
 
     # -- reporting -----------------------------------------------------------------------------
-    @property
-    def late_fault(self) -> bool:
-        """Tell whether, in lockstep, a set-point arrived after its effective time (a fault)."""
-        return self.lockstep and self.counters['late_setpoints'] > 0
+    def refusals_to_report(self) -> Optional[str]:
+        """Return a sentence on the set-points refused since the last call (None: none)."""
+        n = self.scope.take_unreported()
+        if not n or self.scope.last is None:
+            return None
+        return f'{n} set-point(s) refused, the last: {self.scope.last.reason}'
 
     def diagnostic_values(self) -> Sequence[Tuple[str, str]]:
         """Return key/values for the controller's /diagnostics status."""
         ctrl = self.ctrl
         c = self.counters
-        keys = ('samples', 'duplicates', 'out_of_order', 'deferred', 'deferred_dropped',
-                'setpoints', 'late_setpoints', 'history_dropped', 'saturated', 'stale_events',
-                'stale_resets', 'enable_resets', 'resets')
+        keys = ('samples', 'duplicates', 'timebase_resets', 'deferred', 'deferred_dropped',
+                'setpoints', 'late_setpoints', 'far_setpoints', 'disabled_setpoints',
+                'overflow_setpoints', 'scope_dropped', 'history_dropped', 'saturated',
+                'stale_events', 'stale_resets', 'enable_resets', 'resets')
         values = [('clock_mode', self.shared.clock_mode),
                   ('driver_enabled', str(self.driver_enabled)), ('stale', str(self.stale)),
                   ('imc_enabled', str(ctrl.imc.enabled)), ('imc_engaged', str(ctrl.imc.engaged)),
@@ -236,6 +266,8 @@ class ControlLoop:
                   ('setpoints_pending', str(self.schedule.pending)),
                   ('last_stamp_ns', str(self.last_stamp_ns)),
                   ('last_late_setpoint_ns', str(self.last_late_ns)),
+                  ('last_refused_setpoint',
+                   self.scope.last.reason if self.scope.last is not None else ''),
                   ('held_force_n', repr(ctrl.held_force_n()))]
         values += [(k, str(c[k])) for k in keys]
         return values

@@ -118,11 +118,9 @@ class AxisControllerNode(Node):
             self.get_logger().warning(f'set-point rejected: target {target!r} m outside the '
                                       f'travel limits [{lo!r}, {hi!r}] m')
             return
-        if not self.loop.on_setpoint(stamp_ns, target, max_v, max_a):
-            self.get_logger().warning(
-                f'late set-point: effective {stamp_ns} ns, already computed '
-                f'{self.loop.schedule.now_ns} ns'
-                + (' (a fault in lockstep)' if self.loop.lockstep else ''))
+        refused = self.loop.on_setpoint(stamp_ns, target, max_v, max_a)
+        if refused is not None:
+            self.get_logger().warning(f'set-point refused: {refused}')
 
     def _on_stale_timer(self) -> None:
         self._recorded = self._record_pub.get_subscription_count() > 0
@@ -160,9 +158,9 @@ class AxisControllerNode(Node):
     # -- diagnostics ---------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         loop = self.loop
-        c = loop.counters
-        if loop.late_fault:
-            level, message = 'error', f'late set-point(s) in lockstep: {c["late_setpoints"]}'
+        refused = loop.refusals_to_report()
+        if refused is not None:
+            level, message = 'warn', refused
         elif loop.stale:
             level, message = 'warn', 'stale feedback: no joint_states'
         elif loop.driver_enabled is None:

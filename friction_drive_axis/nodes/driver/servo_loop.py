@@ -24,11 +24,14 @@ Leaving the travel limits (``position_min_m`` .. ``position_max_m``, machine coo
 encoder reading plus the ``~/set_zero`` offset) while enabled trips a
 ``travel limit`` fault (output zero, latched).
 
-The watchdog runs on wall time in both modes and arms at the first command after an enable, so
-waiting for discovery never trips it. It is fed with the publish time of the state a command
-answers (not the command's arrival), so it trips ``watchdog_timeout_s`` after the last state
-that got an answer: a controller that falls behind by more than the timeout, or a queue of
-answers still in flight from a killed controller, cannot keep the output alive.
+The watchdog runs on wall time in both modes and arms at every enable (the loop starts after
+discovery settled): the first command must come within :data:`FIRST_COMMAND_S` (or the
+timeout, if longer), so a controller that never answers - one that lost the driver's time
+base - trips it instead of leaving an enabled axis without commands. It is fed with the
+publish time of the state a command answers (not the command's arrival), so it trips
+``watchdog_timeout_s`` after the last state that got an answer: a controller that falls behind
+by more than the timeout, or a queue of answers still in flight from a killed controller,
+cannot keep the output alive.
 :attr:`watchdog_deadline_s` tells the node when to check.
 """
 
@@ -42,6 +45,8 @@ from friction_drive_axis.nodes.driver.loop_timing import CommandLatency, LoopTim
 
 #: a lockstep state without an answer for this long is published again [s]
 REPUBLISH_S = 0.2
+#: the longest wait for the first command after an enable [s]
+FIRST_COMMAND_S = 1.0
 
 PublishState = Callable[[int, Feedback], None]
 
@@ -96,7 +101,7 @@ class ServoLoop:
     def start(self, now_s: float, enable: bool) -> None:
         """Publish the first state (t = 0 in lockstep), enabling the backend first if asked."""
         if enable:
-            self.backend.enable()
+            self.backend.enable(now_s, FIRST_COMMAND_S)
         self.started = True
         self.enabled = self.backend.enabled
         self._enabled_changed(self.enabled)
@@ -182,9 +187,7 @@ class ServoLoop:
     @property
     def watchdog_deadline_s(self) -> Optional[float]:
         """Wall time at which the armed watchdog trips (None: not armed)."""
-        if not self.enabled or self.last_command_s is None:
-            return None
-        return self.last_command_s + self.backend.watchdog_timeout_s
+        return self.backend.watchdog_deadline_s if self.enabled else None
 
     def check_watchdog(self, now_s: float) -> bool:
         """Trip the watchdog if its timeout passed; True if it tripped now."""
@@ -202,7 +205,7 @@ class ServoLoop:
         """
         if self.backend.enabled:
             return False
-        self.backend.enable()
+        self.backend.enable(now_s, FIRST_COMMAND_S)
         self._sync(now_s)
         if not self.backend.enabled:
             raise BackendStateError(f'tripped on enabling: {self.backend.fault}')
@@ -289,8 +292,9 @@ class ServoLoop:
         if not enabled:
             if self.backend.fault is not None:
                 self.fault_at_s = now_s
-            if self.backend.fault == 'watchdog' and self.last_command_s is not None:
-                overrun = now_s - (self.last_command_s + self.backend.watchdog_timeout_s)
+            deadline = self.backend.watchdog_deadline_s
+            if self.backend.fault == 'watchdog' and deadline is not None:
+                overrun = now_s - deadline
                 self.watchdog_overrun_s = overrun
                 if not overrun <= self.watchdog_overrun_max_s:
                     self.watchdog_overrun_max_s = overrun

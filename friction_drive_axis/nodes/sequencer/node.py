@@ -48,6 +48,7 @@ from friction_drive_axis.nodes.qos import (DEEP_READER_QOS, DIAGNOSTICS_QOS, ENA
 from friction_drive_axis.nodes.sequencer.jobs import (Action, JobFinished, JobStarted,
                                                       SetpointCommand)
 from friction_drive_axis.nodes.sequencer.sequencer import StepSequencer
+from friction_drive_axis.nodes.sequencer.stall import StallWatch
 from friction_drive_axis.nodes.spin import run_node, spin_events
 from rcl_interfaces.msg import ParameterEvent
 from rcl_interfaces.srv import GetParameters
@@ -64,10 +65,12 @@ from std_srvs.srv import Trigger
 
 #: name of the single status in a step event
 STEP_EVENT_NAME = 'step_sequencer: step'
-#: a running job is aborted when no joint_states came for this long (wall time) [s]
+#: a running job is aborted when sim time did not advance for this long (wall time) [s]
 STALL_TIMEOUT_S = 1.0
-#: period of /diagnostics and of the stall check [s]
+#: period of /diagnostics [s]
 DIAGNOSTICS_PERIOD_S = 1.0
+#: period of the stall check (a later call means this process was paused) [s]
+STALL_CHECK_S = 0.1
 #: longest wait for the controller's imc.enabled parameter at a job start [s]
 MODE_QUERY_TIMEOUT_S = 0.5
 #: a request right after start-up waits this long for the first joint_states sample and for a
@@ -100,7 +103,8 @@ class StepSequencerNode(Node):
         self.core = StepSequencer(shared, self.params.section)
         self._joint_name = shared.joint_name
         self._waiters: Dict[int, _Waiter] = {}
-        self._last_sample_wall = None
+        self._stall = StallWatch(STALL_TIMEOUT_S)
+        self._stalled: Optional[str] = 'no joint_states received yet'
         self._first_sample = threading.Event()
         self._controller_answered = False  # a parameter call reached the controller
         self._answer_wait_over = False
@@ -131,8 +135,11 @@ class StepSequencerNode(Node):
                               ('~/move_to', self._on_move_to), ('~/abort', self._on_abort)):
             self.create_service(Trigger, name, handler, callback_group=group)
         # timers
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_timer,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME), callback_group=group)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._on_timer, clock=steady,
+                          callback_group=group)
+        self.create_timer(STALL_CHECK_S, self._on_stall_timer, clock=steady,
+                          callback_group=group)
         self.get_logger().info(
             f'ready: {shared.clock_mode} at {shared.rate_hz:g} Hz, lead '
             f'{self.core.lead_ns / 1e6:g} ms, controller {self._controller}; '
@@ -148,7 +155,7 @@ class StepSequencerNode(Node):
             self._bad_samples += 1
             return
         with self._lock:
-            self._last_sample_wall = time.monotonic()
+            self._stall.on_sample(t_ns, time.monotonic())
             actions = self.core.on_sample(t_ns, y)
             if actions:
                 self._dispatch(actions)
@@ -310,18 +317,20 @@ class StepSequencerNode(Node):
             self.core.configure(shared, config)
 
     # -- timer: stall check and diagnostics ------------------------------------------------
-    def _on_timer(self) -> None:
-        now = time.monotonic()
+    def _on_stall_timer(self) -> None:
         with self._lock:
-            last = self._last_sample_wall
-            if self.core.busy and (last is None or now - last > STALL_TIMEOUT_S):
-                self._dispatch(self.core.abort(
-                    f'no joint_states for {STALL_TIMEOUT_S:g} s (driver stopped?)'))
+            self._stalled = self._stall.check(time.monotonic(), STALL_CHECK_S)
+            if self.core.busy and self._stalled is not None:
+                self._dispatch(self.core.abort(self._stalled))
+
+    def _on_timer(self) -> None:
+        with self._lock:
+            stalled = self._stalled
             status = self.core.status()
             busy = self.core.busy
         status['bad_samples'] = str(self._bad_samples)
-        stalled = last is None or now - last > STALL_TIMEOUT_S
-        level, message = (('warn', 'no joint_states') if stalled
+        status['self_paused'] = str(self._stall.self_paused)
+        level, message = (('warn', stalled) if stalled is not None
                           else ('ok', 'running' if busy else 'idle'))
         self._diag_pub.publish(messages.diagnostic_array(
             self.get_clock().now().nanoseconds, self.get_fully_qualified_name(),
