@@ -19,11 +19,19 @@ DEFAULT_NAMESPACE = '/axis'
 
 # -- topics ---------------------------------------------------------------------------------------
 #: sensor_msgs/JointState from the driver, one per servo tick: position = encoder [m],
-#: velocity = encoder backward difference [m/s], effort = force applied over the last period [N]
+#: velocity = encoder backward difference [m/s], effort = force applied over the last period [N];
+#: a second entry named :data:`LOOP_STATUS` carries the loop's own status (position = the
+#: driver's enable token, velocity = 0, effort = the driver's live force limit [N])
 JOINT_STATES = 'joint_states'
 #: sensor_msgs/JointState from the controller, exactly one per joint_states sample:
-#: effort = force command at the carriage [N]; header.stamp = stamp of the sample it answers
+#: effort = force command at the carriage [N]; header.stamp = stamp of the sample it answers;
+#: a second entry named :data:`LOOP_STATUS` echoes the token of that sample (effort[1]; position
+#: and velocity stay empty)
 JOINT_COMMAND = 'joint_command'
+#: name of the second entry of joint_states and joint_command. The enable token is a new random
+#: integer (1 .. 2**52, exact in a float64) at each enable of the driver, 0 while disabled; the
+#: driver takes only commands that echo the current one (one commander per enable period).
+LOOP_STATUS = 'loop_status'
 #: sensor_msgs/JointState from the sequencer: position = target [m]; header.stamp = the time the
 #: target takes effect (reliable, keep-all, transient-local; published ahead of that time);
 #: a profiled move (``~/move_to`` far away) also has velocity[0] = its velocity limit [m/s] and

@@ -9,6 +9,7 @@ whole run equals an offline loop with the same changes applied before one tick e
 """
 
 import math
+from typing import Optional
 
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.simulation.closed_loop import simulate
@@ -36,12 +37,16 @@ class Harness:
         self.plant = FrictionDrivePlant(self.config.driver.plant, self.config.shared)
         self.k = 0
 
-    def tick(self, now_s: float = 0.0, y_offset: float = 0.0) -> float:
-        """Send the plant's sample k, apply the answer, return the force."""
+    def tick(self, now_s: float = 0.0, y_offset: float = 0.0,
+             limit_n: Optional[float] = None, report_limit: bool = True) -> float:
+        """Send the plant's sample k, apply the answer (clamped to ``limit_n``), return it."""
         n = len(self.answers)
-        self.loop.on_sample(self.k * PERIOD_NS, self.plant.output() + y_offset, now_s)
+        self.loop.on_sample(self.k * PERIOD_NS, self.plant.output() + y_offset, now_s,
+                            None, limit_n if report_limit else None)
         assert len(self.answers) == n + 1
         force = self.answers[-1][1]
+        if limit_n is not None:  # the driver's clamp
+            force = max(-limit_n, min(limit_n, force))
         self.plant.apply(force)
         self.k += 1
         return force
@@ -157,6 +162,38 @@ def test_setpoints_beyond_the_horizon_are_refused():
     assert h.loop.on_setpoint(10**9, 1e-8) is None              # 1 s ahead: inside
     assert 'horizon' in h.loop.on_setpoint(10**9 + 2 * PERIOD_NS, 1e-8)
     assert h.loop.counters['far_setpoints'] == 1 and h.loop.schedule.pending == 1
+
+
+def overshoot_after_a_zero_force_limit(report_limit: bool) -> float:
+    """Hold the force limit at 0 for 2 s with a 1 um target pending, restore it; overshoot."""
+    h = Harness()
+    h.loop.on_enabled(True)
+    for _ in range(100):
+        h.tick(limit_n=30.0, report_limit=report_limit)
+    h.loop.on_setpoint(h.k * PERIOD_NS, 1e-6)
+    for _ in range(4000):                            # the driver's force_limit_n: 0
+        h.tick(limit_n=0.0, report_limit=report_limit)
+    ys = []
+    for _ in range(4000):                            # back to 30 N
+        h.tick(limit_n=30.0, report_limit=report_limit)
+        ys.append(h.plant.output())
+    return max(ys) - 1e-6
+
+
+def test_the_clamp_follows_the_drivers_live_force_limit():
+    # issue 13 finding 5: the integrator wound up against a clamp it could not see and kicked
+    # the axis when the limit came back (7.1 um after 20 s at 0 N)
+    reference = Harness()
+    reference.loop.on_enabled(True)
+    reference.loop.on_setpoint(0, 1e-6)
+    ys = []
+    for _ in range(4000):
+        reference.tick(limit_n=30.0)
+        ys.append(reference.plant.output())
+    plain_step = max(ys) - 1e-6                      # the same step, never clamped
+    overshoot = overshoot_after_a_zero_force_limit(report_limit=True)
+    # (the old controller, blind to the limit: 31 um here)
+    assert overshoot < max(2 * plain_step, 0.1e-6), (overshoot, plain_step)
 
 
 def test_a_restarted_controller_ignores_setpoint_history():

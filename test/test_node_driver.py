@@ -11,6 +11,7 @@ import math
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
 from friction_drive_axis.hardware.sim_backend import SimBackend
+from friction_drive_axis.interface import LOOP_STATUS
 from friction_drive_axis.nodes.driver.servo_loop import FIRST_COMMAND_S, REPUBLISH_S, ServoLoop
 import node_helpers as nh
 import pytest
@@ -44,7 +45,7 @@ def test_lockstep_applies_each_command_for_one_period_and_publishes_the_next_sta
         t, fb = h.states[-1]
         assert t == k * PERIOD_NS and fb.tick == k
         assert fb.position_m == plant.output()
-        assert h.loop.command(t, force, 0.001 * k)
+        assert h.loop.command(t, force, 0.001 * k, h.loop.token)
         plant.apply(force)
     t, fb = h.states[-1]
     assert (t, fb.position_m, fb.applied_force_n) == (len(forces) * PERIOD_NS, plant.output(),
@@ -54,11 +55,11 @@ def test_lockstep_applies_each_command_for_one_period_and_publishes_the_next_sta
 def test_lockstep_ignores_commands_for_other_stamps_and_cycles_while_waiting():
     h = Harness()
     h.loop.start(0.0, enable=True)
-    assert not h.loop.command(PERIOD_NS, 1.0, 0.0)       # answers a state not yet published
+    assert not h.loop.command(PERIOD_NS, 1.0, 0.0, h.loop.token)       # answers a state not yet published
     h.loop.cycle(0.0)                                     # the wall timer must not tick now
     assert len(h.states) == 1 and h.loop.tick == 0
-    assert h.loop.command(0, 1.0, 0.0)
-    assert not h.loop.command(0, 1.0, 0.0)                # duplicate answer
+    assert h.loop.command(0, 1.0, 0.0, h.loop.token)
+    assert not h.loop.command(0, 1.0, 0.0, h.loop.token)                # duplicate answer
     assert h.loop.tick == 1 and h.loop.counters['ignored_commands'] == 2
 
 
@@ -66,7 +67,7 @@ def test_lockstep_free_runs_with_zero_force_while_disabled_and_waits_after_enabl
     h = Harness()
     h.loop.start(0.0, enable=False)
     assert h.enabled == [False] and not h.loop.waiting and h.loop.timer_needed
-    assert not h.loop.command(0, 5.0, 0.0)
+    assert not h.loop.command(0, 5.0, 0.0, h.loop.token)
     for k in range(3):
         h.loop.cycle(0.0005 * k)
     assert [t for t, _ in h.states] == [0, PERIOD_NS, 2 * PERIOD_NS, 3 * PERIOD_NS]
@@ -84,10 +85,10 @@ def test_watchdog_arms_at_enable_and_trips_on_wall_time():
     # armed at the enable: the first command is due within FIRST_COMMAND_S
     assert h.loop.watchdog_deadline_s == pytest.approx(99.9999 + FIRST_COMMAND_S)
     assert not h.loop.check_watchdog(100.0)
-    h.loop.command(0, 1.0, 100.0)
+    h.loop.command(0, 1.0, 100.0, h.loop.token)
     # fed with the publish time of the state answered (the next one goes out at 100.0)
     assert h.loop.watchdog_deadline_s == pytest.approx(100.0999)
-    h.loop.command(PERIOD_NS, 1.0, 100.0001)
+    h.loop.command(PERIOD_NS, 1.0, 100.0001, h.loop.token)
     assert h.loop.watchdog_deadline_s == pytest.approx(100.1)
     assert not h.loop.check_watchdog(100.09)
     assert h.loop.check_watchdog(100.1006)
@@ -113,10 +114,14 @@ def test_an_enabled_driver_that_gets_no_command_trips_its_watchdog():
         assert not h.loop.check_watchdog(10.0 + FIRST_COMMAND_S - 0.01)
         assert h.loop.check_watchdog(10.0 + FIRST_COMMAND_S + 0.01)
         assert h.backend.fault == 'watchdog' and h.enabled == [True, False]
-        # and after a re-enable, too
+        # and after a re-enable, too (a realtime driver enabled at start-up, before
+        # discovery, may arm at the first command instead)
         h.loop.reset_fault(20.0)
         assert h.loop.enable(20.0)
         assert h.loop.check_watchdog(20.0 + FIRST_COMMAND_S + 0.01)
+    h = Harness(lockstep=False)
+    h.loop.start(10.0, enable=True, arm=False)     # realtime start-up, before discovery
+    assert h.loop.watchdog_deadline_s is None and not h.loop.check_watchdog(100.0)
 
 
 def test_answers_older_than_the_timeout_do_not_keep_the_output_alive():
@@ -129,7 +134,7 @@ def test_answers_older_than_the_timeout_do_not_keep_the_output_alive():
         stamps.append(h.states[-1][0])
     # a backlog of answers arrives at once: only those to states younger than 0.1 s count
     now = 0.2
-    accepted = [h.loop.command(t, 0.1, now) for t in stamps]
+    accepted = [h.loop.command(t, 0.1, now, h.loop.token) for t in stamps]
     assert not any(accepted[:190]) and all(accepted[210:])
     assert h.loop.counters['stale_commands'] > 190
     assert h.loop.watchdog_deadline_s == pytest.approx(0.1995 + 0.1)
@@ -140,7 +145,7 @@ def test_leaving_the_travel_limits_trips_a_fault():
     h.loop.start(0.0, enable=True)
     k = 0
     while h.backend.enabled and k < 2000:  # push toward +x with 1 N
-        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k)
+        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k, h.loop.token)
         k += 1
     assert h.backend.fault.startswith('travel limit') and h.enabled == [True, False]
     assert h.states[-1][1].position_m > 1e-6 and h.loop.timer_needed
@@ -154,7 +159,7 @@ def test_travel_limits_stay_in_machine_coordinates_after_set_zero():
     h.loop.enable(0.0)
     k = 0
     while h.backend.enabled and k < 2000:  # push toward +x with 1 N
-        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k)
+        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k, h.loop.token)
         k += 1
     assert h.backend.fault.startswith('travel limit')
     assert 0.1e-6 < h.states[-1][1].position_m < 0.3e-6  # the reading, relative to the zero
@@ -165,7 +170,7 @@ def test_enabling_outside_the_travel_limits_is_refused_and_nothing_waits():
     h.loop.start(0.0, enable=True)
     k = 0
     while h.backend.enabled and k < 2000:  # push past the limit: it trips
-        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k)
+        h.loop.command(h.loop.pending_ns, 1.0, 1e-4 * k, h.loop.token)
         k += 1
     assert h.states[-1][1].position_m > 1e-6  # still outside
     h.backend.reset_fault()
@@ -202,14 +207,14 @@ def test_backend_errors_are_counted_and_never_escape_the_loop():
     h.loop.start(0.0, enable=True)
     assert h.loop.waiting
     h.backend.fail_reads = 2
-    assert h.loop.command(0, 1.0, 0.001)          # applied; reading the next state fails
+    assert h.loop.command(0, 1.0, 0.001, h.loop.token)          # applied; reading the next state fails
     assert not h.loop.waiting and h.loop.timer_needed  # the wall timer retries the read
     h.loop.cycle(0.0015)                            # fails again: counted, nothing published
     assert h.loop.counters['backend_errors'] == 2 and 'no feedback' in h.loop.last_backend_error
     h.loop.cycle(0.002)                             # the bus is back: a state, then waiting
     assert h.loop.waiting and h.states[-1][1].tick == h.backend.plant.tick
     h.backend.fail_writes = 1
-    assert h.loop.command(h.states[-1][0], 1.0, 0.0025)
+    assert h.loop.command(h.states[-1][0], 1.0, 0.0025, h.loop.token)
     assert h.loop.counters['backend_errors'] == 3 and 'bus error' in h.loop.last_backend_error
 
 
@@ -222,7 +227,7 @@ def test_republish_repeats_the_waiting_state_with_its_stamp():
     assert [t for t, _ in h.states] == [0, 0] and h.states[0][1] == h.states[1][1]
     assert not h.loop.republish_due(REPUBLISH_S * 1.5)
     # a (restarted) controller answering the re-published state is fresh: no trip
-    assert h.loop.command(0, 0.0, REPUBLISH_S * 1.5) and h.backend.enabled
+    assert h.loop.command(0, 0.0, REPUBLISH_S * 1.5, h.loop.token) and h.backend.enabled
     assert h.loop.watchdog_deadline_s == pytest.approx(
         REPUBLISH_S * 1.01 + h.backend.watchdog_timeout_s)
 
@@ -232,23 +237,23 @@ def test_realtime_holds_the_latest_command_and_drops_stale_ones_after_enable():
     h.loop.start(0.0, enable=False)
     h.loop.cycle(0.0)
     old_stamp = h.states[-1][0]
-    assert not h.loop.command(old_stamp, 2.0, 0.0001)     # disabled: ignored
+    assert not h.loop.command(old_stamp, 2.0, 0.0001, h.loop.token)     # disabled: ignored
     h.clock_ns += PERIOD_NS
     assert h.loop.enable(0.001)
-    assert not h.loop.command(old_stamp, 2.0, 0.0011)     # answers a state from before enable
+    assert not h.loop.command(old_stamp, 2.0, 0.0011, h.loop.token)     # answers a state from before enable
     h.clock_ns += PERIOD_NS
     h.loop.cycle(0.0015)                                  # publishes, then writes the held 0
     stamp = h.states[-1][0]
-    assert h.loop.command(stamp, 1.5, 0.0017) and h.loop.held_n == 1.5
+    assert h.loop.command(stamp, 1.5, 0.0017, h.loop.token) and h.loop.held_n == 1.5
     h.clock_ns += PERIOD_NS
     h.loop.cycle(0.002)
     older = h.states[-1][0]
     h.clock_ns += PERIOD_NS
     h.loop.cycle(0.0025)
     assert h.states[-1][1].applied_force_n == pytest.approx(1.5, abs=1e-3)
-    assert h.loop.command(older, 1.0, 0.0026)             # a cycle late: counted, still held
+    assert h.loop.command(older, 1.0, 0.0026, h.loop.token)             # a cycle late: counted, still held
     assert h.loop.counters['late_commands'] == 1 and h.loop.held_n == 1.0
-    assert not h.loop.command(older, 1.0, 0.0027)         # answered twice: not matched
+    assert not h.loop.command(older, 1.0, 0.0027, h.loop.token)         # answered twice: not matched
     h.loop.disable(0.003)
     assert h.loop.held_n == 0.0 and h.enabled == [False, True, False]
 
@@ -297,9 +302,12 @@ def test_driver_services_refuse_cleanly_and_latch_faults(ros_graph):
     result = client.set_parameters(node, {'force_limit_n': 40.0})[0]
     assert not result.successful and 'force_limit_n' in result.reason   # core rule: DAC max
     assert client.set_parameters(node, {'watchdog_timeout_s': 0.5})[0].successful
+    # the live force limit travels with the state (issue 13 finding 5), LOOP_STATUS entry
+    assert client.set_parameters(node, {'force_limit_n': 12.5})[0].successful
     states = client.subscribe(JointState, f'{nh.NS}/joint_states')
     assert client.spin_until(lambda: len(states) > 10, 10.0)
-    assert all(math.isfinite(m.position[0]) and m.name == ['axis'] for m in states)
+    assert all(math.isfinite(m.position[0]) and m.name == ['axis', LOOP_STATUS]
+               and m.effort[1] == 12.5 for m in states)
     # the sim backend publishes the true state by default, on its private topic
     truth = client.subscribe(JointState, f'{node}/sim/true_state')
     assert client.spin_until(lambda: len(truth) > 10, 10.0)

@@ -70,7 +70,9 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     # a step of +100 nm first: the restarted controller will be handed this set-point again
     # (transient-local history) and must not pull the axis back to it
     target = 1.1e-6
-    lead_ns = 100_000_000 if mode == 'realtime' else 1_000_000_000
+    # (lockstep: this process reads the 2 kHz states with a lag of up to seconds on a loaded
+    # host, and a set-point stamped before the controller's last sample is refused)
+    lead_ns = 100_000_000 if mode == 'realtime' else 4_000_000_000
     now_ns = (client.node.get_clock().now().nanoseconds if mode == 'realtime'
               else int(states.column('position', len(states) - 1)[0][-1]))
     controller_name = f'{nh.NS}/axis_controller'
@@ -119,22 +121,18 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     reply = nh.trigger(client, f'{driver_name}/set_zero')
     assert reply.success, reply.message
     nh.spin_for(client, 0.3)  # free-running states in the new frame (lockstep waits once enabled)
-    # recovery: reset the fault, enable, restart the controller. Lockstep: enable first, the
-    # driver waits (re-publishing its state) until the new controller answers - its first
-    # sample resets it at the measured position. Realtime: the controller first, then enable
-    # once it keeps up - the disabled -> enabled change resets it there; a Python process
-    # just started answers late for a while, and late commands upset a 2 kHz loop.
+    # recovery: reset the fault, restart the controller, enable once it answers the
+    # (free-running) states - the disabled -> enabled change resets it at the measured
+    # position. The watchdog arms at the enable: enabling with no controller running would
+    # trip it again after FIRST_COMMAND_S. (Realtime also waits until the new Python process
+    # keeps up: late commands upset a 2 kHz loop.)
     reply = nh.trigger(client, f'{driver_name}/reset_fault')
     assert reply.success and 'watchdog' in reply.message
-    n_reset = len(states)
-    if mode == 'lockstep':
-        assert nh.set_bool(client, f'{driver_name}/enable', True).success
     restarted = ros_graph.spawn('controller', params, namespace=nh.NS)
-    if mode == 'realtime':
-        diagnostics.wait(controller_name, lambda v: int(v['samples']) > 2000, 40.0,
-                         since=time.monotonic())
-        n_reset = len(states)
-        assert nh.set_bool(client, f'{driver_name}/enable', True).success
+    diagnostics.wait(controller_name, lambda v: int(v['samples']) > 2000, 40.0,
+                     since=time.monotonic())
+    n_reset = len(states)
+    assert nh.set_bool(client, f'{driver_name}/enable', True).success
 
     controlling = states.find('effort', lambda f: f != 0.0, n_reset)
     assert client.spin_until(lambda: controlling() is not None, 40.0), (

@@ -101,7 +101,8 @@ class ControlLoop:
             self._compute(*self._deferred.popleft())
 
     def on_sample(self, stamp_ns: int, y: float, now_s: float,
-                  acted_n: Optional[float] = None) -> None:
+                  acted_n: Optional[float] = None, force_limit_n: Optional[float] = None
+                  ) -> None:
         """
         Take one joint_states sample at wall time ``now_s``.
 
@@ -109,8 +110,13 @@ class ControlLoop:
         :param y: measured position [m].
         :param acted_n: the force the driver applied over the period ending at this sample
             (joint_states effort) [N]; the IMC model uses it (``imc.model_input: applied``).
+        :param force_limit_n: the driver's live force limit (joint_states ``LOOP_STATUS``
+            effort) [N]: the output clamp follows it, so the integrator cannot wind up against
+            a clamp it does not see (None: the DAC's full scale).
         """
         self.last_sample_s = now_s
+        if force_limit_n is not None:
+            self.set_force_limit(force_limit_n)
         if self.driver_enabled is None:
             if len(self._deferred) >= DEFER_CAPACITY:
                 self._deferred.popleft()
@@ -145,6 +151,14 @@ class ControlLoop:
         self.schedule.push(stamp_ns, target_m, max_velocity_m_s, max_acceleration_m_s2)
         self.counters['setpoints'] += 1
         return None
+
+    def set_force_limit(self, force_limit_n: float) -> None:
+        """Clamp the output to ``force_limit_n`` (at most the DAC's full scale) from now on."""
+        full = self.ctrl.dac.force_max_n
+        limit = min(force_limit_n, full) if force_limit_n >= 0.0 else full
+        if limit != self.ctrl.pid.output_limit_n:
+            self.ctrl.pid.output_limit_n = limit
+            self.counters['force_limit_changes'] += 1
 
     def check_stale(self, now_s: float) -> bool:
         """Freeze when no sample came for ``stale_timeout_s``; True when stale."""
@@ -268,6 +282,7 @@ class ControlLoop:
                   ('last_late_setpoint_ns', str(self.last_late_ns)),
                   ('last_refused_setpoint',
                    self.scope.last.reason if self.scope.last is not None else ''),
-                  ('held_force_n', repr(ctrl.held_force_n()))]
+                  ('held_force_n', repr(ctrl.held_force_n())),
+                  ('force_limit_n', repr(ctrl.pid.output_limit_n))]
         values += [(k, str(c[k])) for k in keys]
         return values

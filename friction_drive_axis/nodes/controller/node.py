@@ -26,7 +26,8 @@ from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.errors import AxisError
 from friction_drive_axis.interface import (CONTROLLER_NODE, CONTROLLER_STATE,
                                            CONTROLLER_STATE_FIELDS, DIAGNOSTICS, ENABLED,
-                                           JOINT_COMMAND, JOINT_STATES, SETPOINT)
+                                           JOINT_COMMAND, JOINT_STATES, LOOP_STATUS,
+                                           SETPOINT)
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.controller.control_loop import ControlLoop
 from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
@@ -62,7 +63,9 @@ class AxisControllerNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         # core objects
         self.loop = ControlLoop(shared, config, self._publish_answer)
-        self._command_codec = cdr.JointStateEncoder([shared.joint_name])
+        self._command_codec = cdr.JointStateEncoder([shared.joint_name, LOOP_STATUS])
+        #: the enable token of the driver's state being answered (echoed with the command)
+        self._token = 0.0
         self._state_decoder = cdr.JointStateDecoder()
         self._record_codec = cdr.JointStateEncoder(CONTROLLER_STATE_FIELDS)
         # publishers
@@ -87,7 +90,8 @@ class AxisControllerNode(Node):
     # -- callbacks -----------------------------------------------------------------------------
     def _publish_answer(self, stamp_ns: int, force_n: float, values: Sequence[float]) -> None:
         # serialised by the fast codec: rclpy's generic serialiser costs ~10x more per sample
-        self._command_pub.publish(self._command_codec.encode(stamp_ns, (), (), (force_n,)))
+        self._command_pub.publish(self._command_codec.encode(
+            stamp_ns, (), (), (force_n, self._token)))
         if self._recorded and values:  # someone listens (checked every stale-timer period)
             self._record_pub.publish(self._record_codec.encode(stamp_ns, values))
 
@@ -99,8 +103,11 @@ class AxisControllerNode(Node):
         if state is None or not state.position:
             self.loop.counters['bad_samples'] += 1
             return
+        status = len(state.position) > 1 and len(state.effort) > 1  # the LOOP_STATUS entry
+        self._token = state.position[1] if status else 0.0
         self.loop.on_sample(state.stamp_ns, state.position[0], time.monotonic(),
-                            state.effort[0] if state.effort else None)
+                            state.effort[0] if state.effort else None,
+                            state.effort[1] if status else None)
 
     def _on_enabled(self, msg: Bool) -> None:
         self.loop.on_enabled(msg.data)

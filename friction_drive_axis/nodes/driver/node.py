@@ -39,7 +39,7 @@ from friction_drive_axis.errors import AxisError, BackendError
 from friction_drive_axis.hardware.backend import Feedback
 from friction_drive_axis.hardware.registry import make_backend
 from friction_drive_axis.interface import (CLOCK, DIAGNOSTICS, DRIVER_NODE, ENABLED, JOINT_COMMAND,
-                                           JOINT_STATES, SIM_TRUE_STATE)
+                                           JOINT_STATES, LOOP_STATUS, SIM_TRUE_STATE)
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
@@ -65,7 +65,7 @@ LIVE_PARAMETERS = ('watchdog_timeout_s', 'force_limit_n', 'diagnostics_period_s'
 FAULT_PARAMETER = 'sim.fault'
 #: loop counters always present in the diagnostics
 LOOP_COUNTERS = ('commands', 'late_commands', 'stale_commands', 'ignored_commands',
-                 'bad_commands', 'republished', 'backend_errors')
+                 'foreign_commands', 'bad_commands', 'republished', 'backend_errors')
 
 
 class AxisDriverNode(ClosingNode):
@@ -95,6 +95,8 @@ class AxisDriverNode(ClosingNode):
         self.loop = ServoLoop(self.backend, self.lockstep, self._now_ns, self._publish_state,
                               self._publish_enabled)
         self._state_codec = cdr.JointStateEncoder([shared.joint_name])
+        self._loop_codec = cdr.JointStateEncoder([shared.joint_name, LOOP_STATUS])
+        self._command_decoder = cdr.JointStateDecoder()
         self._settled_since = None
         self._fine_active = False
         self._clock_listeners = False
@@ -138,8 +140,9 @@ class AxisDriverNode(ClosingNode):
 
     def _publish_state(self, t_ns: int, fb: Feedback) -> None:
         # serialised by the fast codec: rclpy's generic serialiser costs ~10x more per tick
-        self._state_pub.publish(self._state_codec.encode(
-            t_ns, (fb.position_m,), (fb.velocity_m_s,), (fb.applied_force_n,)))
+        self._state_pub.publish(self._loop_codec.encode(
+            t_ns, (fb.position_m, float(self.loop.token)), (fb.velocity_m_s, 0.0),
+            (fb.applied_force_n, self.backend.force_limit_n)))
         truth = fb.truth
         if truth is not None and self._truth_listeners:  # like /clock: only when listened to
             self._truth_pub.publish(self._state_codec.encode(
@@ -175,7 +178,7 @@ class AxisDriverNode(ClosingNode):
 
     def _start(self) -> None:
         now = time.monotonic()
-        self.loop.start(now, self._start_enabled)
+        self.loop.start(now, self._start_enabled, arm=self.lockstep)
         self._update_timers()
         self.get_logger().info(f'tick 0 ({self.shared.clock_mode})')
 
@@ -189,13 +192,14 @@ class AxisDriverNode(ClosingNode):
 
     def _on_command(self, data: bytes) -> None:
         try:
-            stamp_ns, force_n = cdr.decode_first(data, 2)
+            msg = self._command_decoder(data)
         except AxisError:
-            force_n = None
-        if force_n is None:
+            msg = None
+        if msg is None or not msg.effort:
             self.loop.counters['bad_commands'] += 1
             return
-        self.loop.command(stamp_ns, force_n, time.monotonic())
+        token = msg.effort[1] if len(msg.effort) > 1 else 0.0  # the LOOP_STATUS entry
+        self.loop.command(msg.stamp_ns, msg.effort[0], time.monotonic(), token)
         if self.lockstep and self.loop.waiting is False:
             self._update_timers()
 
@@ -325,6 +329,8 @@ class AxisDriverNode(ClosingNode):
         values += [(k, repr(v)) for k, v in loop.latency.take_window().items()]
         values += [('total.' + k, repr(v)) for k, v in loop.latency.summary().items()]
         values += [('fault', self.backend.fault or ''),
+                   ('joint_command_publishers', str(self._command_sub.get_publisher_count())),
+                   ('force_limit_n', repr(self.backend.force_limit_n)),
                    ('fault_monotonic_s', repr(loop.fault_at_s)),
                    ('watchdog_trips', str(self.backend.counters['watchdog_trips'])),
                    ('watchdog_timeout_s', repr(self.backend.watchdog_timeout_s)),
@@ -343,8 +349,13 @@ class AxisDriverNode(ClosingNode):
     def _publish_diagnostics(self, now_s: float) -> None:
         self._next_diag_s = now_s + self._diag_period_s
         backend = self.backend
+        commanders = self._command_sub.get_publisher_count()
         if backend.fault:
             level, message = 'error', f'fault latched: {backend.fault}'
+        elif commanders > 1:
+            level, message = 'error', (f'{commanders} publishers on {JOINT_COMMAND}: one '
+                                       'commander only (commands without the enable token '
+                                       f'ignored: {self.loop.counters["foreign_commands"]})')
         elif not self.loop.started:
             level, message = 'warn', 'waiting for the loop partners (lockstep tick 0)'
         elif backend.enabled:

@@ -24,10 +24,12 @@ Leaving the travel limits (``position_min_m`` .. ``position_max_m``, machine coo
 encoder reading plus the ``~/set_zero`` offset) while enabled trips a
 ``travel limit`` fault (output zero, latched).
 
-The watchdog runs on wall time in both modes and arms at every enable (the loop starts after
-discovery settled): the first command must come within :data:`FIRST_COMMAND_S` (or the
-timeout, if longer), so a controller that never answers - one that lost the driver's time
-base - trips it instead of leaving an enabled axis without commands. It is fed with the
+The watchdog runs on wall time in both modes and arms at every enable: the first command must
+come within :data:`FIRST_COMMAND_S` (or the timeout, if longer), so a controller that never
+answers - one that lost the driver's time base - trips it instead of leaving an enabled axis
+without commands. (The one exception: a realtime driver enabled at start-up starts before
+discovery, so that first enable arms at the first command; a lockstep driver starts once its
+partners matched.) It is fed with the
 publish time of the state a command answers (not the command's arrival), so it trips
 ``watchdog_timeout_s`` after the last state that got an answer: a controller that falls behind
 by more than the timeout, or a queue of answers still in flight from a killed controller,
@@ -41,6 +43,7 @@ from typing import Callable, Optional
 
 from friction_drive_axis.errors import BackendError, BackendStateError
 from friction_drive_axis.hardware.backend import AxisBackend, Feedback
+from friction_drive_axis.nodes.driver.commander import carries, new_token
 from friction_drive_axis.nodes.driver.loop_timing import CommandLatency, LoopTiming
 
 #: a lockstep state without an answer for this long is published again [s]
@@ -95,15 +98,23 @@ class ServoLoop:
         #: text of the last backend error (read or write), for the diagnostics
         self.last_backend_error = ''
         self._travel_min_m = backend.shared.position_min_m
+        #: the enable token (:mod:`.commander`): new at each enable, 0 while disabled
+        self.token = 0
         self._travel_max_m = backend.shared.position_max_m
 
     # -- start-up and the tick -----------------------------------------------------------------
-    def start(self, now_s: float, enable: bool) -> None:
-        """Publish the first state (t = 0 in lockstep), enabling the backend first if asked."""
+    def start(self, now_s: float, enable: bool, arm: bool = True) -> None:
+        """
+        Publish the first state (t = 0 in lockstep), enabling the backend first if asked.
+
+        :param arm: arm the watchdog at this enable (False: at the first command - a realtime
+            driver starts before discovery, so its controller may not be there yet).
+        """
         if enable:
-            self.backend.enable(now_s, FIRST_COMMAND_S)
+            self.backend.enable(now_s if arm else None, FIRST_COMMAND_S)
         self.started = True
         self.enabled = self.backend.enabled
+        self.token = new_token() if self.enabled else 0
         self._enabled_changed(self.enabled)
         self._accept_from_ns = 0 if self.lockstep else self._stamp_ns()
         self.waiting = self._publish_tick(now_s) and self.lockstep and self.enabled
@@ -129,14 +140,21 @@ class ServoLoop:
             self.tick += 1
             self._sync(now_s)
 
-    def command(self, stamp_ns: int, force_n: float, now_s: float) -> bool:
+    def command(self, stamp_ns: int, force_n: float, now_s: float, token: float) -> bool:
         """
-        Take the command answering the state stamped ``stamp_ns``.
+        Take the command answering the state stamped ``stamp_ns``, echoing ``token``.
+
+        A command that does not echo the current enable token (another publisher, or one
+        answering a state of an earlier enable period) is counted in ``foreign_commands`` and
+        ignored: it neither acts nor feeds the watchdog.
 
         :returns: True when it was applied (lockstep) or accepted as the held command
             (realtime); False when ignored (not started, disabled, a duplicate or stale answer).
         """
         if not self.started:
+            return False
+        if self.enabled and not carries(self.token, token):
+            self.counters['foreign_commands'] += 1
             return False
         if self.lockstep:
             if not self.waiting or stamp_ns != self.pending_ns:
@@ -287,6 +305,7 @@ class ServoLoop:
         if enabled == self.enabled or not self.started:
             return
         self.enabled = enabled
+        self.token = new_token() if enabled else 0
         self.held_n = 0.0
         self.timing.restart()
         if not enabled:
