@@ -56,6 +56,7 @@
   ros__parameters:
     stale_timeout_s: 0.05
     setpoint_horizon_s: 60.0    # set-points stamped farther ahead are refused
+    following_error_max_m: 20.0e-6   # beyond it: fault, output zero (0 = off)
     pid:                        # 2 kHz design: 45 Hz crossover, 53.6 deg (45.4 with 1 sample delay)
       kp_n_per_m: 236.0e+3
       ki_n_per_m_s: 4.45e+6

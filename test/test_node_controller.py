@@ -281,6 +281,9 @@ def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_gra
     assert not result.successful
     assert 'imc.cutoff_hz' in result.reason and 'rate_hz / 4 = 500.0' in result.reason
     assert client.get_parameters(node, ['imc.cutoff_hz'])['imc.cutoff_hz'] == 300.0
+    # in the descriptor range but an unstable loop (issue 13 finding 2: a +-1.4 um oscillation)
+    result = client.set_parameters(node, {'pid.kd_n_s_per_m': 27200.0})[0]
+    assert not result.successful and 'unstable' in result.reason, result.reason
     after(400)
     # 2. an accepted change of the same parameter; 3. ~/set_imc; 4. ~/reset
     assert client.set_parameters(node, {'imc.cutoff_hz': 200.0})[0].successful

@@ -55,7 +55,8 @@ def test_lockstep_applies_each_command_for_one_period_and_publishes_the_next_sta
 def test_lockstep_ignores_commands_for_other_stamps_and_cycles_while_waiting():
     h = Harness()
     h.loop.start(0.0, enable=True)
-    assert not h.loop.command(PERIOD_NS, 1.0, 0.0, h.loop.token)       # answers a state not yet published
+    # answers a state not yet published
+    assert not h.loop.command(PERIOD_NS, 1.0, 0.0, h.loop.token)
     h.loop.cycle(0.0)                                     # the wall timer must not tick now
     assert len(h.states) == 1 and h.loop.tick == 0
     assert h.loop.command(0, 1.0, 0.0, h.loop.token)
@@ -207,7 +208,8 @@ def test_backend_errors_are_counted_and_never_escape_the_loop():
     h.loop.start(0.0, enable=True)
     assert h.loop.waiting
     h.backend.fail_reads = 2
-    assert h.loop.command(0, 1.0, 0.001, h.loop.token)          # applied; reading the next state fails
+    # applied; reading the next state fails
+    assert h.loop.command(0, 1.0, 0.001, h.loop.token)
     assert not h.loop.waiting and h.loop.timer_needed  # the wall timer retries the read
     h.loop.cycle(0.0015)                            # fails again: counted, nothing published
     assert h.loop.counters['backend_errors'] == 2 and 'no feedback' in h.loop.last_backend_error
@@ -240,7 +242,8 @@ def test_realtime_holds_the_latest_command_and_drops_stale_ones_after_enable():
     assert not h.loop.command(old_stamp, 2.0, 0.0001, h.loop.token)     # disabled: ignored
     h.clock_ns += PERIOD_NS
     assert h.loop.enable(0.001)
-    assert not h.loop.command(old_stamp, 2.0, 0.0011, h.loop.token)     # answers a state from before enable
+    # answers a state from before enable
+    assert not h.loop.command(old_stamp, 2.0, 0.0011, h.loop.token)
     h.clock_ns += PERIOD_NS
     h.loop.cycle(0.0015)                                  # publishes, then writes the held 0
     stamp = h.states[-1][0]
@@ -251,9 +254,11 @@ def test_realtime_holds_the_latest_command_and_drops_stale_ones_after_enable():
     h.clock_ns += PERIOD_NS
     h.loop.cycle(0.0025)
     assert h.states[-1][1].applied_force_n == pytest.approx(1.5, abs=1e-3)
-    assert h.loop.command(older, 1.0, 0.0026, h.loop.token)             # a cycle late: counted, still held
+    # a cycle late: counted, still held
+    assert h.loop.command(older, 1.0, 0.0026, h.loop.token)
     assert h.loop.counters['late_commands'] == 1 and h.loop.held_n == 1.0
-    assert not h.loop.command(older, 1.0, 0.0027, h.loop.token)         # answered twice: not matched
+    # answered twice: not matched
+    assert not h.loop.command(older, 1.0, 0.0027, h.loop.token)
     h.loop.disable(0.003)
     assert h.loop.held_n == 0.0 and h.enabled == [False, True, False]
 

@@ -72,6 +72,10 @@ class ControllerConfig(Section):
     setpoint_horizon_s: float = param(60.0, 'Farthest a set-point may take effect after the '
                                       'last sample computed (later ones are refused)',
                                       unit='s', low=1e-3, high=3600.0)
+    following_error_max_m: float = param(20e-6, 'Following error (reference - position) '
+                                         'beyond which the controller faults: output zero '
+                                         'until ~/reset or the next enable; 0 = off',
+                                         unit='m', low=0.0, high=1.0)
     pid: PidConfig = section(PidConfig)
     imc: ImcConfig = section(ImcConfig)
     profile: ProfileConfig = section(ProfileConfig)

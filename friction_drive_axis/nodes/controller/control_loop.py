@@ -18,7 +18,11 @@ topics needs, in the order the offline ``simulate`` uses, so a lockstep ROS run 
   is re-initialised at the measured position every sample; on the change to *enabled* it is
   reset there once more (bumpless: the reference is the measured position);
 * parameter changes, ``~/reset`` and ``~/set_imc`` are queued and applied at the next sample
-  boundary, never in the middle of an update;
+  boundary, never in the middle of an update; a change of the proportional gain hands its
+  step over to the integrator (:func:`.live_gains.bumpless_gains`);
+* a following error (reference - position) beyond ``following_error_max_m`` latches a fault:
+  output zero (the core held at the measured position) until ``~/reset`` or the driver's
+  next enable change;
 * stale feedback (no sample for ``stale_timeout_s`` of wall time, :meth:`check_stale`) freezes
   the loop; when samples resume the core is reset at the measured position, keeping the held
   force (no jump). In lockstep a resume with the very next stamp means sim time did not run
@@ -40,6 +44,7 @@ from friction_drive_axis.core.config.controller import ControllerConfig, transpo
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.control.controller import AxisController
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.nodes.controller.live_gains import bumpless_gains
 from friction_drive_axis.nodes.controller.setpoint_scope import refusal, SetpointScope
 from friction_drive_axis.timebase import s_to_ns
 
@@ -76,6 +81,8 @@ class ControlLoop:
         self.first_stamp_ns: Optional[int] = None
         self.last_late_ns: Optional[int] = None
         self.scope = SetpointScope()
+        #: the following-error fault latched (None: none): output zero until cleared
+        self.fault: Optional[str] = None
         self._last_force = 0.0
         self._last_values: Tuple[float, ...] = ()
         #: build the controller_state values (only when someone subscribes to them)
@@ -96,6 +103,7 @@ class ControlLoop:
         if self.driver_enabled is not None and enabled != self.driver_enabled:
             self.counters['scope_dropped'] += self.schedule.pending
             self.schedule.clear()
+            self.fault = None  # a new enable period
         self.driver_enabled = enabled
         while self._deferred:
             self._compute(*self._deferred.popleft())
@@ -210,7 +218,7 @@ class ControlLoop:
         ctrl = self.ctrl
         # sample boundary: queued changes first
         if self._pending_config is not None:
-            ctrl.reconfigure(self._pending_config)
+            bumpless_gains(ctrl, self._pending_config)
             self.config = self._pending_config
             self._pending_config = None
         if self._pending_imc is not None:
@@ -229,10 +237,11 @@ class ControlLoop:
                 self.counters['stale_resets'] += 1
         if self._pending_reset:
             self._pending_reset = False
+            self.fault = None
             ctrl.reset(y, ctrl.held_force_n() if self._acting else 0.0)
             self.schedule.clear()
             self.counters['resets'] += 1
-        enabled = bool(self.driver_enabled)
+        enabled = bool(self.driver_enabled) and self.fault is None
         if not enabled:
             self._reinit(y)
         elif not self._acting and not first:
@@ -244,6 +253,14 @@ class ControlLoop:
             force = ctrl.update(y, ctrl.target_m if target is None else target, acted_n)
             if ctrl.pid.saturated:
                 self.counters['saturated'] += 1
+            limit = self.config.following_error_max_m
+            r = ctrl.target_m if ctrl.profile.is_step else ctrl.profile.position_m
+            if limit > 0.0 and not abs(r - y) <= limit:
+                self.fault = (f'following error {r - y!r} m beyond {limit!r} m at '
+                              f'{stamp_ns} ns: output zero until ~/reset or the next enable')
+                self.counters['following_error_faults'] += 1
+                force = 0.0
+                enabled = False
         else:
             force = 0.0
         self._acting = enabled
@@ -270,8 +287,9 @@ class ControlLoop:
         keys = ('samples', 'duplicates', 'timebase_resets', 'deferred', 'deferred_dropped',
                 'setpoints', 'late_setpoints', 'far_setpoints', 'disabled_setpoints',
                 'overflow_setpoints', 'scope_dropped', 'history_dropped', 'saturated',
-                'stale_events', 'stale_resets', 'enable_resets', 'resets')
-        values = [('clock_mode', self.shared.clock_mode),
+                'stale_events', 'stale_resets', 'enable_resets', 'resets',
+                'following_error_faults', 'force_limit_changes')
+        values = [('clock_mode', self.shared.clock_mode), ('fault', self.fault or ''),
                   ('driver_enabled', str(self.driver_enabled)), ('stale', str(self.stale)),
                   ('imc_enabled', str(ctrl.imc.enabled)), ('imc_engaged', str(ctrl.imc.engaged)),
                   ('imc_transport_delay_samples',

@@ -21,7 +21,7 @@ from typing import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
-from friction_drive_axis.core.config.controller import check_controller, ControllerConfig
+from friction_drive_axis.core.config.controller import ControllerConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.errors import AxisError
 from friction_drive_axis.interface import (CONTROLLER_NODE, CONTROLLER_STATE,
@@ -30,6 +30,7 @@ from friction_drive_axis.interface import (CONTROLLER_NODE, CONTROLLER_STATE,
                                            SETPOINT)
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.controller.control_loop import ControlLoop
+from friction_drive_axis.nodes.controller.live_gains import LiveGainCheck
 from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS, RECORD_QOS,
                                            SETPOINT_QOS)
@@ -54,7 +55,9 @@ class AxisControllerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__(CONTROLLER_NODE, **kwargs)
         # parameters
-        self.params = NodeConfig(self, ControllerConfig, check_controller)
+        self._gain_check = LiveGainCheck()  # the core's rules + the loop's stability
+        self.params = NodeConfig(self, ControllerConfig, self._gain_check)
+        self._gain_check.current = self.params.section
         self.add_on_set_parameters_callback(refuse_shared_changes)
         self.params.on_change(self._on_config)
         shared: SharedConfig = self.params.shared
@@ -157,6 +160,7 @@ class AxisControllerNode(Node):
 
     # -- parameters ----------------------------------------------------------------------------
     def _on_config(self, shared: SharedConfig, config: ControllerConfig) -> None:
+        self._gain_check.current = config
         self.loop.reconfigure(config)
         period = config.stale_timeout_s / STALE_CHECKS
         if self._stale_timer.timer_period_ns != s_to_ns(period):
@@ -166,7 +170,9 @@ class AxisControllerNode(Node):
     def _publish_diagnostics(self) -> None:
         loop = self.loop
         refused = loop.refusals_to_report()
-        if refused is not None:
+        if loop.fault is not None:
+            level, message = 'error', loop.fault
+        elif refused is not None:
             level, message = 'warn', refused
         elif loop.stale:
             level, message = 'warn', 'stale feedback: no joint_states'
