@@ -21,7 +21,8 @@ DEFAULT_NAMESPACE = '/axis'
 #: sensor_msgs/JointState from the driver, one per servo tick: position = encoder [m],
 #: velocity = encoder backward difference [m/s], effort = force applied over the last period [N];
 #: a second entry named :data:`LOOP_STATUS` carries the loop's own status (position = the
-#: driver's enable token, velocity = 0, effort = the driver's live force limit [N])
+#: driver's enable token, velocity = its ~/set_zero offset [m]: machine coordinates, in which
+#: the travel limits hold, = position + offset; effort = the driver's live force limit [N])
 JOINT_STATES = 'joint_states'
 #: sensor_msgs/JointState from the controller, exactly one per joint_states sample:
 #: effort = force command at the carriage [N]; header.stamp = stamp of the sample it answers;

@@ -155,6 +155,18 @@ def test_a_future_setpoint_does_not_survive_estop_reset_and_enable():
     assert h.loop.ctrl.target_m == pytest.approx(0.0, abs=20e-9)  # no 2 um jump 8 s later
 
 
+def test_targets_are_checked_in_machine_coordinates():
+    # issue 13 finding 3: the driver trips in machine coordinates (encoder + zero offset), the
+    # controller checked targets against the same numbers in encoder coordinates
+    h = Harness()
+    h.loop.on_enabled(True)
+    h.tick()
+    h.loop.zero_offset_m = 0.05                      # ~/set_zero at 50 mm
+    reason = h.loop.on_setpoint(h.k * PERIOD_NS, 0.06)
+    assert reason is not None and 'outside the travel limits' in reason
+    assert h.loop.on_setpoint(h.k * PERIOD_NS, -0.14) is None  # machine -0.09 m: inside
+
+
 def test_setpoints_beyond_the_horizon_are_refused():
     h = Harness(**{'controller.setpoint_horizon_s': 1.0})
     h.loop.on_enabled(True)

@@ -152,6 +152,36 @@ def test_leaving_the_travel_limits_trips_a_fault():
     assert h.states[-1][1].position_m > 1e-6 and h.loop.timer_needed
 
 
+def run_into_the_limit(lockstep: bool):
+    """Push at 10 N through a limit 1 mm away, then let the loop run 2 s; the harness."""
+    h = Harness(lockstep=lockstep, **{'shared.position_max_m': 1e-3})
+    h.loop.start(0.0, enable=True)
+    for k in range(6000):
+        now = 1e-4 * k
+        if lockstep and h.loop.waiting:
+            h.loop.command(h.loop.pending_ns, 10.0, now, h.loop.token)
+        else:
+            if not lockstep and h.loop.pending_ns is not None:
+                h.loop.command(h.loop.pending_ns, 10.0, now, h.loop.token)
+            h.clock_ns += PERIOD_NS
+            h.loop.cycle(now)
+    return h
+
+
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_a_travel_limit_brakes_the_carriage_to_rest_then_disables(lockstep):
+    # issue 13 finding 3: the limit zeroed the force and the carriage coasted 0.37 m past it
+    h = run_into_the_limit(lockstep)
+    assert h.backend.fault.startswith('travel limit') and not h.backend.enabled
+    assert h.loop.brake.braked_periods > 10 and h.loop.counters['braking_stops'] == 1
+    assert h.loop.brake.start_velocity_m_s > 0.03           # it crossed at speed
+    ys = [fb.position_m for _, fb in h.states]
+    # braked at 30 N: ~0.35 mm past the limit; at rest from then on (output zero)
+    assert max(ys) < 1e-3 + 0.5e-3, max(ys)
+    assert abs(h.states[-1][1].velocity_m_s) < 1e-3
+    assert all(fb.applied_force_n == 0.0 for _, fb in h.states[-100:])
+
+
 def test_travel_limits_stay_in_machine_coordinates_after_set_zero():
     # zeroed at 0.9 um: the limit at +1 um (machine) is 0.1 um away, not 1 um
     h = Harness(**{'shared.position_max_m': 1e-6, 'driver.plant.initial_position_m': 0.9e-6})
@@ -330,3 +360,23 @@ def test_no_true_state_topic_when_switched_off(ros_graph):
     topics = dict(client.node.get_topic_names_and_types())
     assert f'{nh.NS}/joint_states' in topics
     assert f'{nh.NS}/axis_driver/sim/true_state' not in topics
+
+
+@pytest.mark.parametrize('lockstep', [True, False])
+def test_commands_without_the_enable_token_neither_act_nor_feed_the_watchdog(lockstep):
+    # issue 13 finding 4: any publisher answering a state's stamp commanded the axis
+    h = Harness(lockstep=lockstep, **{'driver.watchdog_timeout_s': 0.1})
+    h.loop.start(10.0, enable=True)
+    token = h.loop.token
+    assert token != 0 and h.states
+    stamp = h.loop.pending_ns
+    assert not h.loop.command(stamp, 3.0, 10.01, 0.0)           # a rogue: no token
+    assert not h.loop.command(stamp, 3.0, 10.01, float(token + 1))
+    assert h.loop.counters['foreign_commands'] == 2 and h.loop.counters['commands'] == 0
+    assert h.loop.check_watchdog(10.0 + FIRST_COMMAND_S + 0.01)  # never fed: trips
+    h.loop.reset_fault(11.5)
+    assert h.loop.enable(11.5) and h.loop.token not in (0, token)  # a new token per enable
+    if not lockstep:  # a fresh state to answer
+        h.clock_ns += PERIOD_NS
+        h.loop.cycle(11.505)
+    assert h.loop.command(h.loop.pending_ns, 1.0, 11.51, float(h.loop.token))

@@ -341,3 +341,14 @@ def test_after_an_enable_change_the_next_job_starts_from_the_measured_position()
     started, actions = axis.seq.start_step(+1)
     targets = [a.target_m for a in actions if isinstance(a, SetpointCommand)]
     assert targets and abs(targets[0] - 25e-9) < 3e-9
+
+
+def test_targets_are_checked_in_machine_coordinates_after_set_zero():
+    # issue 13 finding 3: after ~/set_zero at 50 mm the sequencer checked targets in encoder
+    # coordinates while the driver trips in machine coordinates (limits +-0.1 m)
+    axis = Axis(config())
+    axis.run(0.05)
+    axis.seq.zero_offset_m = 0.05                    # the driver's offset, from joint_states
+    with pytest.raises(CommandRejectedError, match='outside the travel limits'):
+        axis.seq.start_move(0.06)                    # machine 0.11 m: beyond +0.1 m
+    axis.start('start_move', -0.1)                   # machine -0.05 m: inside

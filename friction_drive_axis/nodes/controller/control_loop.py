@@ -45,7 +45,7 @@ from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.control.controller import AxisController
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
 from friction_drive_axis.nodes.controller.live_gains import bumpless_gains
-from friction_drive_axis.nodes.controller.setpoint_scope import refusal, SetpointScope
+from friction_drive_axis.nodes.controller.setpoint_scope import Refusal, refusal, SetpointScope
 from friction_drive_axis.timebase import s_to_ns
 
 #: samples kept while waiting for the driver's enable state
@@ -81,6 +81,8 @@ class ControlLoop:
         self.first_stamp_ns: Optional[int] = None
         self.last_late_ns: Optional[int] = None
         self.scope = SetpointScope()
+        #: the driver's ~/set_zero offset (joint_states LOOP_STATUS velocity) [m]
+        self.zero_offset_m = 0.0
         #: the following-error fault latched (None: none): output zero until cleared
         self.fault: Optional[str] = None
         self._last_force = 0.0
@@ -150,6 +152,12 @@ class ControlLoop:
             return None
         why = refusal(stamp_ns, self.last_stamp_ns, s_to_ns(self.config.setpoint_horizon_s),
                       self.driver_enabled, self.schedule.pending)
+        lo = self.shared.position_min_m - self.zero_offset_m  # machine -> joint_states
+        hi = self.shared.position_max_m - self.zero_offset_m
+        if why is None and not lo <= target_m <= hi:
+            why = Refusal('travel_setpoints', f'target {target_m!r} m outside the travel '
+                          f'limits [{lo!r}, {hi!r}] m (machine limits minus the zero offset '
+                          f'{self.zero_offset_m!r} m)')
         if why is not None:
             self.counters[why.counter] += 1
             self.scope.refused(why)
@@ -286,6 +294,7 @@ class ControlLoop:
         c = self.counters
         keys = ('samples', 'duplicates', 'timebase_resets', 'deferred', 'deferred_dropped',
                 'setpoints', 'late_setpoints', 'far_setpoints', 'disabled_setpoints',
+                'travel_setpoints',
                 'overflow_setpoints', 'scope_dropped', 'history_dropped', 'saturated',
                 'stale_events', 'stale_resets', 'enable_resets', 'resets',
                 'following_error_faults', 'force_limit_changes')

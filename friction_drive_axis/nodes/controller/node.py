@@ -108,6 +108,8 @@ class AxisControllerNode(Node):
             return
         status = len(state.position) > 1 and len(state.effort) > 1  # the LOOP_STATUS entry
         self._token = state.position[1] if status else 0.0
+        if status and len(state.velocity) > 1:
+            self.loop.zero_offset_m = state.velocity[1]
         self.loop.on_sample(state.stamp_ns, state.position[0], time.monotonic(),
                             state.effort[0] if state.effort else None,
                             state.effort[1] if status else None)
@@ -121,12 +123,6 @@ class AxisControllerNode(Node):
         except AxisError as err:
             self.loop.counters['rejected_setpoints'] += 1
             self.get_logger().warning(f'set-point rejected: {err}')
-            return
-        lo, hi = self.shared.position_min_m, self.shared.position_max_m
-        if not lo <= target <= hi:
-            self.loop.counters['rejected_setpoints'] += 1
-            self.get_logger().warning(f'set-point rejected: target {target!r} m outside the '
-                                      f'travel limits [{lo!r}, {hi!r}] m')
             return
         refused = self.loop.on_setpoint(stamp_ns, target, max_v, max_a)
         if refused is not None:

@@ -42,6 +42,7 @@ from friction_drive_axis.interface import (CLOCK, DIAGNOSTICS, DRIVER_NODE, ENAB
                                            JOINT_STATES, LOOP_STATUS, SIM_TRUE_STATE)
 from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
+from friction_drive_axis.nodes.driver.commander import read_command
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
 from friction_drive_axis.nodes.parameters import NodeConfig
 from friction_drive_axis.nodes.qos import (CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS,
@@ -141,7 +142,8 @@ class AxisDriverNode(ClosingNode):
     def _publish_state(self, t_ns: int, fb: Feedback) -> None:
         # serialised by the fast codec: rclpy's generic serialiser costs ~10x more per tick
         self._state_pub.publish(self._loop_codec.encode(
-            t_ns, (fb.position_m, float(self.loop.token)), (fb.velocity_m_s, 0.0),
+            t_ns, (fb.position_m, float(self.loop.token)),
+            (fb.velocity_m_s, self.backend.zero_offset_m),
             (fb.applied_force_n, self.backend.force_limit_n)))
         truth = fb.truth
         if truth is not None and self._truth_listeners:  # like /clock: only when listened to
@@ -191,15 +193,11 @@ class AxisDriverNode(ClosingNode):
         self._update_timers()
 
     def _on_command(self, data: bytes) -> None:
-        try:
-            msg = self._command_decoder(data)
-        except AxisError:
-            msg = None
-        if msg is None or not msg.effort:
+        command = read_command(self._command_decoder, data)
+        if command is None:
             self.loop.counters['bad_commands'] += 1
             return
-        token = msg.effort[1] if len(msg.effort) > 1 else 0.0  # the LOOP_STATUS entry
-        self.loop.command(msg.stamp_ns, msg.effort[0], time.monotonic(), token)
+        self.loop.command(*command[:2], time.monotonic(), command[2])
         if self.lockstep and self.loop.waiting is False:
             self._update_timers()
 

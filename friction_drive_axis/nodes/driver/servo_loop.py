@@ -21,8 +21,10 @@ Clock modes:
   acts after a re-enable.
 
 Leaving the travel limits (``position_min_m`` .. ``position_max_m``, machine coordinates: the
-encoder reading plus the ``~/set_zero`` offset) while enabled trips a
-``travel limit`` fault (output zero, latched).
+encoder reading plus the ``~/set_zero`` offset) while enabled starts a quick stop
+(:mod:`.braking`): the available force against the motion, commands ignored, until the
+carriage stands; then the ``travel limit`` fault is latched (output zero). A lockstep loop
+free-runs meanwhile (the driver commands, nobody is waited for).
 
 The watchdog runs on wall time in both modes and arms at every enable: the first command must
 come within :data:`FIRST_COMMAND_S` (or the timeout, if longer), so a controller that never
@@ -43,6 +45,7 @@ from typing import Callable, Optional
 
 from friction_drive_axis.errors import BackendError, BackendStateError
 from friction_drive_axis.hardware.backend import AxisBackend, Feedback
+from friction_drive_axis.nodes.driver.braking import BrakingStop
 from friction_drive_axis.nodes.driver.commander import carries, new_token
 from friction_drive_axis.nodes.driver.loop_timing import CommandLatency, LoopTiming
 
@@ -100,6 +103,8 @@ class ServoLoop:
         self._travel_min_m = backend.shared.position_min_m
         #: the enable token (:mod:`.commander`): new at each enable, 0 while disabled
         self.token = 0
+        #: the quick stop at a travel limit (:mod:`.braking`)
+        self.brake = BrakingStop(backend.shared.mass_eq_kg, self.period_s)
         self._travel_max_m = backend.shared.position_max_m
 
     # -- start-up and the tick -----------------------------------------------------------------
@@ -117,7 +122,7 @@ class ServoLoop:
         self.token = new_token() if self.enabled else 0
         self._enabled_changed(self.enabled)
         self._accept_from_ns = 0 if self.lockstep else self._stamp_ns()
-        self.waiting = self._publish_tick(now_s) and self.lockstep and self.enabled
+        self.waiting = self._publish_tick(now_s) and self.lockstep and self._acting
 
     @property
     def timer_needed(self) -> bool:
@@ -130,13 +135,14 @@ class ServoLoop:
             return
         self.timing.cycle(now_s)
         if self.lockstep:
-            self._write(0.0, now_s)
+            self._write(self._brake_force(now_s) if self.brake.active else 0.0, now_s)
             self.tick += 1
             self._sync(now_s)
-            self.waiting = self._publish_tick(now_s) and self.enabled
+            self.waiting = self._publish_tick(now_s) and self._acting
         else:
             self._publish_tick(now_s)
-            self._write(self.held_n if self.enabled else 0.0, now_s)
+            self._write(self._brake_force(now_s) if self.brake.active
+                        else self.held_n if self.enabled else 0.0, now_s)
             self.tick += 1
             self._sync(now_s)
 
@@ -153,6 +159,9 @@ class ServoLoop:
         """
         if not self.started:
             return False
+        if self.brake.active:  # the driver brakes on its own until the carriage stands
+            self.counters['ignored_commands'] += 1
+            return False
         if self.enabled and not carries(self.token, token):
             self.counters['foreign_commands'] += 1
             return False
@@ -166,7 +175,7 @@ class ServoLoop:
             self._write(force_n, now_s)
             self.tick += 1
             self._sync(now_s)
-            self.waiting = self._publish_tick(now_s) and self.enabled
+            self.waiting = self._publish_tick(now_s) and self._acting
             return True
         latency = self.latency.answered(stamp_ns, now_s)
         if stamp_ns != self.pending_ns:
@@ -270,6 +279,24 @@ class ServoLoop:
         except BackendError as err:
             self._backend_error(err, now_s)
 
+    @property
+    def _acting(self) -> bool:
+        """Tell whether the loop waits for the controller (enabled, not braking)."""
+        return self.enabled and not self.brake.active
+
+    def _brake_force(self, now_s: float) -> float:
+        """Return the quick stop's force for this period; latch the fault once it stands."""
+        fb = self._last_fb
+        force = self.brake.force(fb.velocity_m_s if fb is not None else math.nan,
+                                 self.backend.force_limit_n)
+        if force is None:
+            self.counters['braking_stops'] += 1
+            self.backend.trip(self.brake.reason)
+            self._sync(now_s)
+            return 0.0
+        self.backend.feed_watchdog(now_s)  # the driver itself commands the stop
+        return force
+
     def _backend_error(self, err: BackendError, now_s: float) -> None:
         self.counters['backend_errors'] += 1
         self.last_backend_error = str(err)
@@ -286,11 +313,14 @@ class ServoLoop:
             return False
         # the travel limits are physical: machine coordinates, whatever ~/set_zero did
         machine_m = fb.position_m + self.backend.zero_offset_m
-        if not self._travel_min_m <= machine_m <= self._travel_max_m and self.enabled:
-            self.backend.trip(f'travel limit: machine position {machine_m!r} m outside '
-                              f'[{self._travel_min_m!r}, {self._travel_max_m!r}] m')
+        if (not self._travel_min_m <= machine_m <= self._travel_max_m and self.enabled
+                and not self.brake.active):
+            reason = (f'travel limit: machine position {machine_m!r} m outside '
+                      f'[{self._travel_min_m!r}, {self._travel_max_m!r}] m')
             self.counters['travel_trips'] += 1
-            self._sync(now_s)
+            if not self.brake.start(reason, fb.velocity_m_s, self.backend.force_limit_n):
+                self.backend.trip(reason)  # standing already: nothing to brake
+                self._sync(now_s)
         t_ns = self.tick * self.period_ns if self.lockstep else self._stamp_ns()
         self.pending_ns = t_ns
         self.last_publish_s = now_s
@@ -306,6 +336,7 @@ class ServoLoop:
             return
         self.enabled = enabled
         self.token = new_token() if enabled else 0
+        self.brake.cancel()
         self.held_n = 0.0
         self.timing.restart()
         if not enabled:
@@ -332,6 +363,6 @@ class ServoLoop:
             self._write(0.0, now_s)
             self.tick += 1
             # (publishing can trip the axis again, at the travel limit: then nothing waits)
-            self.waiting = self._publish_tick(now_s) and self.enabled
+            self.waiting = self._publish_tick(now_s) and self._acting
         else:
             self._accept_from_ns = self._stamp_ns()

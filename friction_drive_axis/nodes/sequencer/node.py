@@ -104,6 +104,7 @@ class StepSequencerNode(Node):
         self._joint_name = shared.joint_name
         self._waiters: Dict[int, _Waiter] = {}
         self._stall = StallWatch(STALL_TIMEOUT_S)
+        self._state_decoder = cdr.JointStateDecoder()
         self._stalled: Optional[str] = 'no joint_states received yet'
         self._first_sample = threading.Event()
         self._controller_answered = False  # a parameter call reached the controller
@@ -148,13 +149,16 @@ class StepSequencerNode(Node):
     # -- samples (companion node, EventsExecutor thread) -----------------------------------
     def _on_state(self, data: bytes) -> None:
         try:
-            t_ns, y = cdr.decode_first(data, 0)  # raw CDR: rclpy's deserialiser costs ~10x
+            state = self._state_decoder(data)  # raw CDR: rclpy's deserialiser costs ~10x
         except AxisError:
-            y = None
-        if y is None:
+            state = None
+        if state is None or not state.position:
             self._bad_samples += 1
             return
+        t_ns, y = state.stamp_ns, state.position[0]
         with self._lock:
+            if len(state.velocity) > 1:  # the LOOP_STATUS entry: the driver's zero offset
+                self.core.zero_offset_m = state.velocity[1]
             self._stall.on_sample(t_ns, time.monotonic())
             actions = self.core.on_sample(t_ns, y)
             if actions:

@@ -61,6 +61,9 @@ class StepSequencer:
         self.controller_mode = 'unknown'
         #: the driver's output state (None until known); requests are refused while False
         self.output_enabled: Optional[bool] = None
+        #: the driver's ~/set_zero offset (joint_states LOOP_STATUS velocity): machine =
+        #: joint_states position + offset [m]
+        self.zero_offset_m = 0.0
         self.retimed = 0
         self.cancelled = 0
         self.restarts = 0
@@ -277,7 +280,9 @@ class StepSequencer:
 
     # -- internals -------------------------------------------------------------------------
     def _limits(self) -> Tuple[float, float]:
-        return self.shared.position_min_m, self.shared.position_max_m
+        # the travel limits are machine coordinates; targets are joint_states positions
+        offset = self.zero_offset_m
+        return self.shared.position_min_m - offset, self.shared.position_max_m - offset
 
     def _check_idle(self) -> Tuple[float, int]:
         if self._job is not None:
