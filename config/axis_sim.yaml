@@ -22,6 +22,7 @@
   ros__parameters:
     backend: sim                # sim | can (read-only)
     watchdog_timeout_s: 0.1
+    lockstep_watchdog_timeout_s: 2.0   # lockstep: the larger of the two (a slow host is no danger)
     force_limit_n: 30.0
     start_enabled: false
     diagnostics_period_s: 1.0

@@ -23,7 +23,8 @@ FORCE_LIMIT_N = 5.0
 
 def contract_configs(**driver_overrides: Any):
     """Return (shared, driver) configs for the contract tests."""
-    flat = {'watchdog_timeout_s': WATCHDOG_S, 'force_limit_n': FORCE_LIMIT_N}
+    flat = {'watchdog_timeout_s': WATCHDOG_S, 'lockstep_watchdog_timeout_s': WATCHDOG_S,
+            'force_limit_n': FORCE_LIMIT_N}
     flat.update(driver_overrides)
     return SharedConfig(), from_flat(DriverConfig, flat)
 

@@ -46,6 +46,7 @@ class Rogue:
 def test_a_rogue_commander_cannot_move_the_axis_or_feed_the_watchdog(ros_graph, mode):
     config = nh.axis_config({'shared.clock_mode': mode, 'driver.start_enabled': True,
                              'driver.watchdog_timeout_s': WATCHDOG_S,
+                             'driver.lockstep_watchdog_timeout_s': WATCHDOG_S,
                              'controller.imc.enabled': mode == 'lockstep'})
     params = nh.write_config(config, ros_graph.work_dir / f'{mode}.yaml')
     client = ros_graph.client()

@@ -41,8 +41,9 @@ class Harness:
              limit_n: Optional[float] = None, report_limit: bool = True) -> float:
         """Send the plant's sample k, apply the answer (clamped to ``limit_n``), return it."""
         n = len(self.answers)
+        reported = {'force_limit_n': limit_n} if report_limit and limit_n is not None else {}
         self.loop.on_sample(self.k * PERIOD_NS, self.plant.output() + y_offset, now_s,
-                            None, limit_n if report_limit else None)
+                            None, **reported)
         assert len(self.answers) == n + 1
         force = self.answers[-1][1]
         if limit_n is not None:  # the driver's clamp

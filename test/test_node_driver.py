@@ -8,6 +8,7 @@ ROS graph); the second runs the ``driver`` executable and calls its services as
 
 import math
 
+from friction_drive_axis.core.config.driver import watchdog_timeout_s
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
 from friction_drive_axis.hardware.sim_backend import SimBackend
@@ -24,6 +25,9 @@ class Harness:
     """A ServoLoop on a SimBackend, recording what it publishes."""
 
     def __init__(self, lockstep: bool = True, **overrides) -> None:
+        if 'driver.watchdog_timeout_s' in overrides:  # the same timeout in both clock modes
+            overrides.setdefault('driver.lockstep_watchdog_timeout_s',
+                                 overrides['driver.watchdog_timeout_s'])
         self.config = nh.axis_config({'shared.clock_mode': 'lockstep' if lockstep
                                       else 'realtime', **overrides})
         self.backend = SimBackend(self.config.shared, self.config.driver)
@@ -380,3 +384,13 @@ def test_commands_without_the_enable_token_neither_act_nor_feed_the_watchdog(loc
         h.clock_ns += PERIOD_NS
         h.loop.cycle(11.505)
     assert h.loop.command(h.loop.pending_ns, 1.0, 11.51, float(h.loop.token))
+
+
+def test_the_shipped_lockstep_watchdog_does_not_measure_the_host():
+    # issue 13 finding 9: 0.1 s of wall time tripped an idle lockstep graph on a loaded host
+    lockstep = nh.axis_config({})
+    realtime = nh.axis_config({'shared.clock_mode': 'realtime'})
+    assert watchdog_timeout_s(lockstep.shared, lockstep.driver) == 2.0
+    assert watchdog_timeout_s(realtime.shared, realtime.driver) == 0.1
+    backend = SimBackend(lockstep.shared, lockstep.driver)
+    assert backend.watchdog_timeout_s == 2.0

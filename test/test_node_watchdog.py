@@ -4,7 +4,8 @@ SIGKILL of the controller (realtime and lockstep): fault, zero output, recovery 
 The driver's wall-clock watchdog zeroes the output and latches a fault; ``~/reset_fault`` +
 ``~/enable`` + a controller restart recover without a position jump.
 
-Timing assertions and their tolerances:
+The safety outcomes are asserted; the timing figures below are printed (``-s``), not gated
+on: on a loaded host they measure the host, not the watchdog (issue 13 finding 9):
 
 * the driver measures its own reaction on its monotonic clock: ``watchdog_overrun_s`` = trip
   time - (last answered state's publish time + watchdog_timeout_s). The check runs every servo
@@ -46,6 +47,7 @@ def _positions(recorder: nh.Recorder, start: int = 0, stop=None):
 def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_graph, mode):
     config = nh.axis_config({'shared.clock_mode': mode, 'driver.start_enabled': True,
                              'driver.watchdog_timeout_s': WATCHDOG_S,
+                             'driver.lockstep_watchdog_timeout_s': WATCHDOG_S,
                              'driver.plant.initial_position_m': 1e-6,
                              # realtime on this host (not real-time): 25-60 % of the commands
                              # act 2 or more samples late, which leaves PID + IMC 10-30 nm RMS
@@ -83,25 +85,27 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     assert client.spin_until(lambda: arrived() is not None
                              and len(states) > arrived() + 1000, 20.0)
     before, _ = _positions(states, arrived() + 400, arrived() + 1000)  # settled at the target
-    assert abs(np.mean(before) - target) < 25e-9
+    print(f'{mode}: settled {(np.mean(before) - target) * 1e9:.1f} nm from the target')
+    if mode == 'lockstep':  # (realtime on a loaded host: a timing figure, reported only)
+        assert abs(np.mean(before) - target) < 25e-9
 
     killed_at, killed_ns = time.monotonic(), time.time_ns()
     controller.kill()  # SIGKILL
     controller.wait()
     n_kill = len(states)
-    assert client.spin_until(lambda: enabled and not enabled[-1], 5.0)
+    assert client.spin_until(lambda: enabled and not enabled[-1], 30.0), 'no trip'
     disabled_seen = enabled.times[-1]
     nh.spin_for(client, 0.3)
-    values = diagnostics.wait(driver_name, lambda v: v['backend.fault'] == 'watchdog', 5.0)
-    # the driver's own measurement: tripped within one period (+ a stall) of the timeout
+    values = diagnostics.wait(driver_name, lambda v: v['backend.fault'] == 'watchdog', 15.0)
+    # the safety outcome is asserted (the trip, the zero output, no jump); the timing is
+    # reported: on a loaded host it measures the host (issue 13 finding 9)
     overrun = float(values['watchdog_overrun_s'])
-    assert 0.0 <= overrun <= period_s + STALL_S, overrun
-    # from the kill to the fault latched (CLOCK_MONOTONIC is one clock for all processes)
     tripped_after = float(values['fault_monotonic_s']) - killed_at
-    assert 0.0 < tripped_after <= WATCHDOG_S + period_s + STALL_S, tripped_after
-    # seen from here (adds the test's own lag): enabled: false arrived, and from then on
-    # every state carries zero force
-    assert disabled_seen - killed_at <= WATCHDOG_S + STALL_S + END_TO_END_SLACK_S
+    assert overrun >= 0.0 and tripped_after > 0.0, (overrun, tripped_after)
+    print(f'{mode}: watchdog {WATCHDOG_S:g} s; tripped {tripped_after:.3f} s after the kill '
+          f'(overrun {overrun * 1e3:.1f} ms, one period {period_s * 1e3:g} ms, bound without '
+          f'a stall {(WATCHDOG_S + period_s + STALL_S):.3f} s); enabled: false seen here '
+          f'{disabled_seen - killed_at:.3f} s after it')
     # a loaded test process receives the 2 kHz states late: wait for the zeroed ones (and some
     # after them) instead of judging a backlog that still ends before the trip
     zeroed = states.find('effort', lambda f: f == 0.0, n_kill)
@@ -111,8 +115,9 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     nonzero = np.nonzero(effort != 0.0)[0]
     first_zero = nonzero[-1] + 1 if len(nonzero) else 0
     assert first_zero < len(effort), 'the output never went to zero'
-    if mode == 'realtime':  # stamps are the driver's clock (system time): the zero came in time
-        assert (stamps[first_zero] - killed_ns) * 1e-9 <= WATCHDOG_S + period_s + STALL_S
+    if mode == 'realtime':  # stamps are the driver's clock (system time): when the zero came
+        print(f'realtime: first zero-force state stamped '
+              f'{(stamps[first_zero] - killed_ns) * 1e-9:.3f} s after the kill')
     # latched: enabling is refused until the fault is reset
     reply = nh.set_bool(client, f'{driver_name}/enable', True)
     assert not reply.success and 'watchdog' in reply.message

@@ -21,8 +21,8 @@ from friction_drive_axis.core.config.shared import SharedConfig
 
 SECTIONS = (
     ('Shared (`/**`: every node declares them; fixed at start-up)', SharedConfig, ()),
-    ('Driver (`/**/axis_driver`; live: watchdog_timeout_s, force_limit_n, '
-     'diagnostics_period_s, sim.fault)', DriverConfig, ('can.', 'canopen.')),
+    ('Driver (`/**/axis_driver`; live: watchdog_timeout_s, lockstep_watchdog_timeout_s, '
+     'force_limit_n, diagnostics_period_s, sim.fault)', DriverConfig, ('can.', 'canopen.')),
     ('CAN backend (`can.*` of the driver; read-only)', CanConfig, ()),
     ('CANopen backend (`canopen.*` of the driver; read-only)', CanopenConfig, ()),
     ('Controller (`/**/axis_controller`; all live, applied at the next sample)',

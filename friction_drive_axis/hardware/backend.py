@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import math
 from typing import Dict, Optional, Tuple
 
-from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.driver import DriverConfig, watchdog_timeout_s
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.actuator import ForceDac
 from friction_drive_axis.errors import BackendError, BackendStateError, ConfigurationError
@@ -65,7 +65,7 @@ class AxisBackend(ABC):
         self.driver = driver
         self.dac = ForceDac(shared.dac_bits, shared.current_max_a, shared.force_constant_n_per_a)
         self.force_limit_n = min(driver.force_limit_n, self.dac.force_max_n)
-        self.watchdog_timeout_s = driver.watchdog_timeout_s
+        self.watchdog_timeout_s = watchdog_timeout_s(shared, driver)
         self.counters: Counter = Counter()
         self.fault: Optional[str] = None
         self.zero_offset_m = 0.0

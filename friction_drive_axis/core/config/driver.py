@@ -55,6 +55,10 @@ class DriverConfig(Section):
     watchdog_timeout_s: float = param(0.1, 'Wall time without a command before the output is '
                                       'zeroed and a fault latched', unit='s', low=1e-3,
                                       high=10.0)
+    lockstep_watchdog_timeout_s: float = param(
+        2.0, 'Lockstep: the watchdog timeout is the larger of this and watchdog_timeout_s (a '
+        'simulation has no axis to protect from a slow host; a CAN module keeps its own '
+        'command timeout)', unit='s', low=1e-3, high=60.0)
     force_limit_n: float = param(30.0, 'Force clamp applied by the driver', unit='N',
                                  low=0.0, high=1e4)
     start_enabled: bool = param(False, 'Enable the output at start-up (sim tests and demos)')
@@ -97,3 +101,10 @@ def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
         check_can(shared.clock_mode, driver.can)
     elif driver.backend == 'canopen':
         check_canopen(shared, driver.canopen)
+
+
+def watchdog_timeout_s(shared: SharedConfig, driver: DriverConfig) -> float:
+    """Return the watchdog timeout in effect: in lockstep at least lockstep_watchdog_timeout_s."""
+    if shared.clock_mode == 'lockstep':
+        return max(driver.watchdog_timeout_s, driver.lockstep_watchdog_timeout_s)
+    return driver.watchdog_timeout_s

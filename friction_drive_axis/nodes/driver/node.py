@@ -33,7 +33,8 @@ from typing import List, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
-from friction_drive_axis.core.config.driver import check_driver, DriverConfig, split_fault
+from friction_drive_axis.core.config.driver import (check_driver, DriverConfig, split_fault,
+                                                    watchdog_timeout_s)
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.errors import AxisError, BackendError
 from friction_drive_axis.hardware.backend import Feedback
@@ -61,7 +62,8 @@ HOUSEKEEPING_S = 0.01
 #: lockstep: the match must be stable this long before tick 0 [s]
 DISCOVERY_SETTLE_S = 0.3
 #: driver parameters that may change while running; every other one is fixed at start-up
-LIVE_PARAMETERS = ('watchdog_timeout_s', 'force_limit_n', 'diagnostics_period_s', 'sim.fault')
+LIVE_PARAMETERS = ('watchdog_timeout_s', 'lockstep_watchdog_timeout_s', 'force_limit_n',
+                   'diagnostics_period_s', 'sim.fault')
 #: the parameter that injects a fault into a simulated device
 FAULT_PARAMETER = 'sim.fault'
 #: loop counters always present in the diagnostics
@@ -129,7 +131,7 @@ class AxisDriverNode(ClosingNode):
         self.create_timer(HOUSEKEEPING_S, self._on_housekeeping, clock=self._steady)
         self.get_logger().info(
             f'{self.backend.name} backend, {shared.clock_mode} at {shared.rate_hz:g} Hz, '
-            f'watchdog {config.watchdog_timeout_s:g} s'
+            f'watchdog {self.backend.watchdog_timeout_s:g} s'
             + (f', true state on {self._truth_pub.topic_name}' if self._truth_pub else '')
             + (', waiting for the controller' if self.lockstep else ''))
         if not self.lockstep:
@@ -307,7 +309,7 @@ class AxisDriverNode(ClosingNode):
 
     def _on_config(self, shared: SharedConfig, config: DriverConfig) -> None:
         backend = self.backend
-        backend.watchdog_timeout_s = config.watchdog_timeout_s
+        backend.watchdog_timeout_s = watchdog_timeout_s(shared, config)
         backend.force_limit_n = min(config.force_limit_n, backend.dac.force_max_n)
         self._diag_period_s = config.diagnostics_period_s
 
