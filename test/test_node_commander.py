@@ -21,7 +21,8 @@ from sensor_msgs.msg import JointState
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-#: as in test_node_watchdog.py: a loaded shared VM deschedules a process for > 0.1 s at times
+#: realtime, as in test_node_watchdog.py: a loaded shared VM deschedules a process for > 0.1 s
+#: at times; lockstep keeps the shipped lockstep_watchdog_timeout_s (2 s)
 WATCHDOG_S = 0.4
 ROGUE_FORCE_N = 3.0
 
@@ -45,8 +46,7 @@ class Rogue:
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_a_rogue_commander_cannot_move_the_axis_or_feed_the_watchdog(ros_graph, mode):
     config = nh.axis_config({'shared.clock_mode': mode, 'driver.start_enabled': True,
-                             'driver.watchdog_timeout_s': WATCHDOG_S,
-                             'driver.lockstep_watchdog_timeout_s': WATCHDOG_S,
+                             'driver.watchdog_timeout_s': WATCHDOG_S,  # (lockstep: 2 s)
                              'controller.imc.enabled': mode == 'lockstep'})
     params = nh.write_config(config, ros_graph.work_dir / f'{mode}.yaml')
     client = ros_graph.client()

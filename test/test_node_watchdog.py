@@ -151,7 +151,11 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     assert abs(np.mean(held)) < 200e-9   # the new zero, but for the released friction spring
     values = diagnostics.wait(controller_name, lambda v: int(v['samples']) > 0, 5.0,
                               since=time.monotonic())
-    assert int(values['history_dropped']) >= 1 and values['late_setpoints'] == '0'
+    # the old set-point came back (transient-local history) and was not taken: dropped as
+    # history, or refused while the driver was disabled (issue 13: set-points belong to an
+    # enable period)
+    assert int(values['history_dropped']) + int(values['disabled_setpoints']) >= 1
+    assert values['late_setpoints'] == '0'
     # no jump when control resumes: a stale target would be a 1.1 um step. The excursion stays
     # within twice the band the settled loop showed before the kill (never tighter than the
     # encoder noise band: a restarted loop also passes the IMC warm-up and engage) plus the
