@@ -59,7 +59,10 @@ RECORDED_TOPICS = (JOINT_STATES, JOINT_COMMAND, SETPOINT, CONTROLLER_STATE, ENAB
 CONTROLLER_STATE_FIELDS = ('target_m', 'reference_m', 'position_m', 'error_m', 'p_term_n',
                            'i_term_n', 'd_term_n', 'feedforward_n', 'imc_a_pred_m_s2',
                            'imc_a_meas_m_s2', 'imc_error_filtered_m_s2', 'imc_estimate_n',
-                           'imc_compensation_n', 'output_n', 'applied_n')
+                           'imc_compensation_n', 'output_n', 'applied_n',
+                           # the excitation (~/excite) added to the force output / reference;
+                           # appended last, so older indices stay
+                           'excitation_n', 'excitation_m')
 
 # -- step_events keys ----------------------------------------------------------------------------
 #: key/value pairs of the single DiagnosticStatus of a step event (values are strings; floats

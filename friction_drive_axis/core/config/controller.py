@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 
+from friction_drive_axis.core.config.excitation import check_excitation, ExcitationConfig
 from friction_drive_axis.core.config.schema import param, Section, section
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.errors import ConfigurationError
@@ -72,14 +73,16 @@ class ControllerConfig(Section):
     pid: PidConfig = section(PidConfig)
     imc: ImcConfig = section(ImcConfig)
     profile: ProfileConfig = section(ProfileConfig)
+    excitation: ExcitationConfig = section(ExcitationConfig)
 
 
 def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None:
     """
     Cross-check the controller against the shared section.
 
-    :raises ConfigurationError: an IMC cut-off at or above a quarter of the servo rate, or a
-        back-calculation tracking time shorter than the servo period.
+    :raises ConfigurationError: an IMC cut-off at or above a quarter of the servo rate, a
+        back-calculation tracking time shorter than the servo period, or an excitation outside
+        the servo rate's band or the force range (:func:`check_excitation`).
     """
     if controller.imc.cutoff_hz >= shared.rate_hz / 4.0:
         raise ConfigurationError('imc.cutoff_hz', controller.imc.cutoff_hz,
@@ -89,6 +92,7 @@ def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None
         # the integrator's tracking pole is 1 - dt / Tt: oscillating below dt, unstable < dt/2
         raise ConfigurationError('pid.tracking_time_s', pid.tracking_time_s,
                                  f'>= the servo period {shared.dt_s!r} s with back_calculation')
+    check_excitation(shared, controller.excitation)
 
 
 def transport_delay_samples(shared: SharedConfig, imc: ImcConfig) -> int:

@@ -8,6 +8,14 @@ One call per servo sample, ``update(y, target) -> force``, in this order:
 3. PID on ``r - y`` with the compensation added before the output clamp,
 4. the applied force is predicted exactly as the DAC will quantise it and fed to the IMC model.
 
+An excitation started with :meth:`start_excitation` (``~/excite``) is added, sample by sample,
+to the force output (inside the clamp; the IMC model sees it as a known input through the
+applied force) or to the reference (with full weight on all three PID terms, so that the
+position's response to it is the complementary sensitivity T of the loop; the set-point weight
+and the derivative on the measurement would make it a two-degree-of-freedom response). It fades
+out when the target changes and ends at once on a reset. With no excitation playing the update
+is the same arithmetic as without it.
+
 Hand-overs are bumpless: engaging the IMC hands the held force (the slow mean of the applied
 force) from the PID integrator to the IMC, disengaging hands the IMC's mean estimate back, and
 :meth:`reset` re-initialises at the measured position with the held force kept by the integrator.
@@ -19,6 +27,7 @@ from typing import Optional, Tuple
 from friction_drive_axis.core.config.controller import (check_controller, ControllerConfig,
                                                         transport_delay_samples)
 from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.control.excitation import excitation_waveform, ExcitationPlayer
 from friction_drive_axis.core.control.imc import clamp, ImcCompensator, MEAN_TIME_S
 from friction_drive_axis.core.control.pid import Pid
 from friction_drive_axis.core.control.reference import ReferenceProfile
@@ -48,6 +57,8 @@ class ControllerState:
     imc_compensation_n: float
     output_n: float
     applied_n: float
+    excitation_n: float
+    excitation_m: float
 
 
 class AxisController:
@@ -76,6 +87,10 @@ class AxisController:
         self.target_m = 0.0
         self.feedforward_n = 0.0
         self.applied_n = 0.0
+        self.excitation = ExcitationPlayer()
+        #: updates since the target last changed
+        self.still_samples = 0
+        self._y = 0.0
         self.reset(0.0)
 
     def reset(self, y: float, hold_n: float = 0.0) -> None:
@@ -93,6 +108,9 @@ class AxisController:
         self._engaged = False
         self.feedforward_n = 0.0
         self.applied_n = self.applied_mean_n = hold_n
+        self.excitation.cancel('the loop was re-initialised')
+        self.still_samples = 0
+        self._y = y
 
     def reconfigure(self, config: ControllerConfig) -> None:
         """
@@ -127,6 +145,49 @@ class AxisController:
         """Engage or disengage the IMC compensation (bumpless, at the next sample)."""
         self.imc.enabled = enabled
 
+    def reference_still(self) -> bool:
+        """Tell whether the reference rests at the target (no profile motion under way)."""
+        profile = self.profile
+        return profile.is_step or (profile.position_m == self.target_m
+                                   and profile.velocity_m_s == 0.0)
+
+    def excitation_refusal(self) -> str:
+        """
+        Return why :meth:`start_excitation` would be refused now ('' when it would not).
+
+        Refused while the reference moves (a profile under way, or a target that changed less
+        than ``excitation.quiet_s`` ago: a step is running) and when the force peak on top of
+        the held force would leave the DAC's range.
+        """
+        exc = self.config.excitation
+        quiet = round(exc.quiet_s / self.dt_s)
+        if not self.reference_still():
+            return 'the reference is moving (profile under way)'
+        if self.still_samples < quiet:
+            return (f'the reference is moving: the target changed '
+                    f'{self.still_samples * self.dt_s * 1e3:.1f} ms ago, less than '
+                    f'excitation.quiet_s = {exc.quiet_s:g} s (a step is running)')
+        if exc.input == 'force':
+            peak = exc.force_amplitude_n + abs(self.held_force_n())
+            if peak > self.dac.force_max_n:
+                return (f'excitation.force_amplitude_n {exc.force_amplitude_n:g} N on top of '
+                        f'the held {self.held_force_n():.3g} N exceeds the force limit '
+                        f'{self.dac.force_max_n:g} N')
+        return ''
+
+    def start_excitation(self) -> None:
+        """Start the configured excitation at the next update (bumpless: it fades in)."""
+        exc = self.config.excitation
+        on_reference = exc.input == 'reference'
+        amplitude = exc.reference_amplitude_m if on_reference else exc.force_amplitude_n
+        rate = 1.0 / self.dt_s
+        self.excitation.start(excitation_waveform(exc, rate, amplitude), on_reference,
+                              round(exc.ramp_s * rate))
+
+    def stop_excitation(self, reason: str = 'stopped') -> None:
+        """Fade the excitation out from the next update on (bumpless)."""
+        self.excitation.stop(reason)
+
     def update(self, y: float, target_m: float, acted_n: Optional[float] = None) -> float:
         """
         Compute the force command for one sample.
@@ -137,7 +198,15 @@ class AxisController:
             driver reports it (joint_states effort); see :meth:`ImcCompensator.update`.
         :returns: the force command [N], clamped to the DAC's full scale.
         """
+        exc = self.excitation
+        if target_m != self.target_m:
+            self.still_samples = 0
+            if exc.active:
+                exc.stop('the target changed')
+        else:
+            self.still_samples += 1
         self.target_m = target_m
+        self._y = y
         profile = self.profile
         if profile.is_step:
             r = target_m
@@ -157,7 +226,14 @@ class AxisController:
                             else imc.estimate_mean_n)
             self._engaged = engaged
         self.feedforward_n = ff
-        out = self.pid.update(r, y, self.dt_s, ff, comp)
+        if exc.active:
+            e = exc.next()
+            if exc.on_reference:  # the loop's error is r + e - y on every term
+                out = self.pid.update(r, y - e, self.dt_s, ff, comp)
+            else:
+                out = self.pid.update(r, y, self.dt_s, ff, comp + e)
+        else:
+            out = self.pid.update(r, y, self.dt_s, ff, comp)
         self.applied_n = applied = self.dac.applied_force_n(out)
         self.applied_mean_n += self._alpha * (applied - self.applied_mean_n)
         imc.record(applied)
@@ -165,12 +241,14 @@ class AxisController:
 
     def state_values(self) -> Tuple[float, ...]:
         """Return the internal signals of the last update, in CONTROLLER_STATE_FIELDS order."""
-        pid, imc = self.pid, self.imc
-        y = pid.y_prev
+        pid, imc, exc = self.pid, self.imc, self.excitation
+        y = self._y
+        e = exc.value
         return (self.target_m, self.profile.position_m if not self.profile.is_step
                 else self.target_m, y, self.target_m - y, pid.p_term, pid.i_term, pid.d_term,
                 self.feedforward_n, imc.a_pred, imc.a_meas, imc.error_filtered, imc.estimate_n,
-                imc.compensation_n, pid.output, self.applied_n)
+                imc.compensation_n, pid.output, self.applied_n,
+                0.0 if exc.on_reference else e, e if exc.on_reference else 0.0)
 
     def state(self) -> ControllerState:
         """Return the internal signals of the last update, named."""

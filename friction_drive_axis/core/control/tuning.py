@@ -12,6 +12,7 @@ import math
 from typing import Dict, Tuple
 
 from friction_drive_axis.core.config.controller import PidConfig
+from friction_drive_axis.core.control.loop_model import margins, pid_frf
 import numpy as np
 from scipy.signal import cont2discrete
 
@@ -58,10 +59,7 @@ def loop_response(pid: PidConfig, rate_hz: float, mass_kg: float, current_bandwi
     resolvent = z[:, None, None] * np.eye(3) - ad
     plant = (cd @ np.linalg.solve(resolvent, np.broadcast_to(bd, (len(z), 3, 1))))[:, 0, 0] \
         + dd[0, 0]
-    tf = pid.derivative_filter_s
-    ctrl = (pid.kp_n_per_m + pid.ki_n_per_m_s * ts / (z - 1.0)
-            + pid.kd_n_s_per_m * (z - 1.0) / ((tf + ts) * z - tf))
-    return ctrl * plant * z ** (-delay_samples)
+    return pid_frf(pid, rate_hz, freqs_hz) * plant * z ** (-delay_samples)
 
 
 def loop_margins(pid: PidConfig, rate_hz: float, mass_kg: float = 10.2,
@@ -73,12 +71,6 @@ def loop_margins(pid: PidConfig, rate_hz: float, mass_kg: float = 10.2,
     The crossover is the first frequency where the open-loop gain falls through 1.
     """
     freqs = np.geomspace(0.5, 0.49 * rate_hz, 20000)
-    resp = loop_response(pid, rate_hz, mass_kg, current_bandwidth_hz, delay_samples, freqs)
-    mag = np.abs(resp)
-    idx = int(np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))[0])
-    # interpolate in log-magnitude between the bracketing samples
-    w = math.log(mag[idx]) / (math.log(mag[idx]) - math.log(mag[idx + 1]))
-    fc = freqs[idx] * (freqs[idx + 1] / freqs[idx]) ** w
-    phase = np.unwrap(np.angle(resp))
-    pm = math.degrees(phase[idx] + w * (phase[idx + 1] - phase[idx])) + 180.0
-    return (pm + 180.0) % 360.0 - 180.0, float(fc)
+    m = margins(freqs, loop_response(pid, rate_hz, mass_kg, current_bandwidth_hz,
+                                     delay_samples, freqs))
+    return m.phase_margin_deg, m.crossover_hz

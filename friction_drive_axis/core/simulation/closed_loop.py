@@ -8,24 +8,28 @@ ROS driver and controller call exactly these methods in exactly this order, so a
 run reproduces a simulation bit for bit. In ``realtime`` clock mode the driver applies, at tick
 k, the command that answered tick k-1; the simulation models that one-sample transport delay
 too.
+
+``excitations`` start and stop the controller's excitation at given times, as ``~/excite``
+does at a sample boundary (a start the controller would refuse raises with its reason).
 """
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, Union
+from typing import Dict, Sequence, Tuple, Union
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.control.controller import AxisController
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.steps.plans import StepPlan
+from friction_drive_axis.errors import CommandRejectedError
 from friction_drive_axis.timebase import ns_to_s
 import numpy as np
 
 #: per-tick signals of a :class:`SimulationResult`, in file column order
 SIGNALS = ('t_s', 'y_m', 'target_m', 'reference_m', 'command_n', 'applied_n', 'x_true_m',
            'imc_a_pred_m_s2', 'imc_a_meas_m_s2', 'imc_error_filtered_m_s2', 'imc_estimate_n',
-           'imc_compensation_n', 'friction_n')
+           'imc_compensation_n', 'friction_n', 'excitation_n', 'excitation_m')
 
 
 @dataclass
@@ -60,13 +64,17 @@ class SimulationResult:
             raise ValueError(f'output file must end in .npz or .csv, got {path.name!r}')
 
 
-def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
+def simulate(config: AxisConfig, plan: StepPlan,
+             excitations: Sequence[Tuple[int, bool]] = ()) -> SimulationResult:
     """
     Run the closed loop from t = 0 to the end of the plan.
 
     :param config: the whole axis configuration (plant from the driver section, controller from
         the controller section, shared servo rate, DAC and encoder).
     :param plan: absolute step times and targets.
+    :param excitations: ``(time_ns, start)``: the configured excitation is started (True) or
+        faded out (False) at the sample boundary of the first tick at or after ``time_ns``.
+    :raises CommandRejectedError: an excitation start the controller refuses (its reason).
     """
     shared = config.shared
     plant = FrictionDrivePlant(config.driver.plant, shared)
@@ -76,17 +84,20 @@ def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
     delayed = shared.clock_mode == 'realtime'
     cols = {name: [0.0] * ticks for name in SIGNALS}
     (t_s, y_m, target_m, reference_m, command_n, applied_n, x_true_m, a_pred, a_meas, e_f,
-     est, comp, fric) = [cols[name] for name in SIGNALS]
+     est, comp, fric, exc_n, exc_m) = [cols[name] for name in SIGNALS]
     schedule = SetpointSchedule()
     for step in plan.steps:
         schedule.push(step.time_ns, step.target_m)
     pending = 0.0
-    imc, pid, profile = ctrl.imc, ctrl.pid, ctrl.profile
+    imc, pid, profile, exc = ctrl.imc, ctrl.pid, ctrl.profile, ctrl.excitation
+    switches = sorted(excitations)
     for k in range(ticks):
         t_ns = k * period_ns
         y = plant.output()
         if k == 0:
             ctrl.reset(y)
+        while switches and switches[0][0] <= t_ns:
+            _switch(ctrl, switches.pop(0)[1], t_ns)
         target = schedule.advance(t_ns)
         if target is None:
             target = ctrl.target_m  # hold until the first set-point
@@ -103,5 +114,20 @@ def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
         est[k], comp[k] = imc.estimate_n, imc.compensation_n
         x_true_m[k] = plant.position_m
         fric[k] = plant.friction_force_n
+        if exc.on_reference:
+            exc_m[k] = exc.value
+        else:
+            exc_n[k] = exc.value
         plant.apply(u)
     return SimulationResult(config, plan, {name: np.asarray(v) for name, v in cols.items()})
+
+
+def _switch(ctrl: AxisController, start: bool, t_ns: int) -> None:
+    """Start or stop the excitation at a sample boundary, as ``~/excite`` does."""
+    if not start:
+        ctrl.stop_excitation()
+        return
+    reason = ctrl.excitation_refusal()
+    if reason:
+        raise CommandRejectedError(f'excitation at {ns_to_s(t_ns)!r} s refused: {reason}')
+    ctrl.start_excitation()

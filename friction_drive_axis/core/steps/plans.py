@@ -48,8 +48,8 @@ class StepPlan:
 
     @property
     def end_ns(self) -> int:
-        """Return the end of the last dwell [ns]."""
-        return self.steps[-1].time_ns + self.dwell_ns if self.steps else 0
+        """Return the end of the last dwell [ns] (a plan without steps holds for its dwell)."""
+        return self.steps[-1].time_ns + self.dwell_ns if self.steps else self.dwell_ns
 
     @property
     def duration_s(self) -> float:

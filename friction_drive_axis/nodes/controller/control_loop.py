@@ -14,8 +14,10 @@ topics needs, in the order the offline ``simulate`` uses, so a lockstep ROS run 
   the right state); while the driver reports *disabled* the answer is a zero force and the core
   is re-initialised at the measured position every sample; on the change to *enabled* it is
   reset there once more (bumpless: the reference is the measured position);
-* parameter changes, ``~/reset`` and ``~/set_imc`` are queued and applied at the next sample
-  boundary, never in the middle of an update;
+* parameter changes, ``~/reset``, ``~/set_imc`` and ``~/excite`` are queued and applied at the
+  next sample boundary, never in the middle of an update; an excitation is refused (with the
+  reason) while the output is off, feedback is stale, set-points are pending or the reference
+  moves (:meth:`request_excitation`);
 * stale feedback (no sample for ``stale_timeout_s`` of wall time, :meth:`check_stale`) freezes
   the loop; when samples resume the core is reset at the measured position, keeping the held
   force (no jump). In lockstep a resume with the very next stamp means sim time did not run
@@ -76,6 +78,7 @@ class ControlLoop:
         self._pending_config: Optional[ControllerConfig] = None
         self._pending_imc: Optional[bool] = None
         self._pending_reset = False
+        self._pending_excite: Optional[bool] = None
 
     # -- inputs --------------------------------------------------------------------------------
     def on_enabled(self, enabled: bool) -> None:
@@ -142,6 +145,33 @@ class ControlLoop:
         """Bumpless reset at the next sample: reference := measured position, queue cleared."""
         self._pending_reset = True
 
+    def excitation_refusal(self) -> str:
+        """Return why an excitation cannot start now ('' when it can)."""
+        if self.driver_enabled is None:
+            return 'the output is off: the driver\'s state is not known yet'
+        if not self.driver_enabled:
+            return 'the output is off (the driver is disabled)'
+        if self.stale:
+            return 'stale feedback: no joint_states'
+        if self.schedule.pending:
+            return (f'the reference is moving: {self.schedule.pending} set-point(s) pending '
+                    '(a step is running)')
+        return self.ctrl.excitation_refusal()
+
+    def request_excitation(self, start: bool) -> str:
+        """
+        Start (or fade out) the configured excitation at the next sample.
+
+        :returns: '' when queued, else why a start is refused (nothing is queued then).
+        """
+        if start:
+            reason = self.excitation_refusal()
+            if reason:
+                self.counters['excitations_refused'] += 1
+                return reason
+        self._pending_excite = start
+        return ''
+
     # -- the sample ----------------------------------------------------------------------------
     def _reinit(self, y: float, hold_n: float = 0.0) -> None:
         self.ctrl.reset(y, hold_n)
@@ -187,6 +217,8 @@ class ControlLoop:
             ctrl.reset(y, ctrl.held_force_n() if self._acting else 0.0)
             self.schedule.clear()
             self.counters['resets'] += 1
+        if self._pending_excite is not None:
+            self._start_or_stop_excitation(self._pending_excite)
         enabled = bool(self.driver_enabled)
         if not enabled:
             self._reinit(y)
@@ -209,6 +241,16 @@ class ControlLoop:
         self._last_force, self._last_values = force, values
         self._answer(stamp_ns, force, values)
 
+    def _start_or_stop_excitation(self, start: bool) -> None:
+        self._pending_excite = None
+        if not start:
+            self.ctrl.stop_excitation('stopped by ~/excite')
+        elif self.excitation_refusal():  # the state changed since the request
+            self.counters['excitations_refused'] += 1
+        else:
+            self.ctrl.start_excitation()
+            self.counters['excitations'] += 1
+
     # -- reporting -----------------------------------------------------------------------------
     @property
     def late_fault(self) -> bool:
@@ -221,7 +263,7 @@ class ControlLoop:
         c = self.counters
         keys = ('samples', 'duplicates', 'out_of_order', 'deferred', 'deferred_dropped',
                 'setpoints', 'late_setpoints', 'history_dropped', 'saturated', 'stale_events',
-                'stale_resets', 'enable_resets', 'resets')
+                'stale_resets', 'enable_resets', 'resets', 'excitations', 'excitations_refused')
         values = [('clock_mode', self.shared.clock_mode),
                   ('driver_enabled', str(self.driver_enabled)), ('stale', str(self.stale)),
                   ('imc_enabled', str(ctrl.imc.enabled)), ('imc_engaged', str(ctrl.imc.engaged)),
@@ -231,6 +273,8 @@ class ControlLoop:
                   ('setpoints_pending', str(self.schedule.pending)),
                   ('last_stamp_ns', str(self.last_stamp_ns)),
                   ('last_late_setpoint_ns', str(self.last_late_ns)),
-                  ('held_force_n', repr(ctrl.held_force_n()))]
+                  ('held_force_n', repr(ctrl.held_force_n())),
+                  ('excitation_active', str(ctrl.excitation.active)),
+                  ('excitation_ended', ctrl.excitation.reason)]
         values += [(k, str(c[k])) for k in keys]
         return values

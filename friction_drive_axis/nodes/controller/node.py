@@ -9,8 +9,10 @@ Thin glue around :class:`~friction_drive_axis.nodes.controller.control_loop.Cont
 * publishes ``joint_command`` (exactly one per state sample, stamped with it, effort = force
   [N]), ``controller_state`` (one record per sample, names = CONTROLLER_STATE_FIELDS) and
   ``/diagnostics`` at 1 Hz;
-* services ``~/set_imc`` (SetBool; sets the ``imc.enabled`` parameter) and ``~/reset``
-  (Trigger: bumpless, reference := measured position, set-point queue cleared);
+* services ``~/set_imc`` (SetBool; sets the ``imc.enabled`` parameter), ``~/reset``
+  (Trigger: bumpless, reference := measured position, set-point queue cleared) and
+  ``~/excite`` (SetBool: start / fade out the ``excitation.*`` signal; refused with the reason
+  while the output is off or the reference moves);
 * parameters: the shared section (fixed at start-up) and the controller section (live:
   validated by the core's rules, applied at the next sample boundary).
 """
@@ -77,6 +79,7 @@ class AxisControllerNode(Node):
         # services
         self.create_service(SetBool, '~/set_imc', self._on_set_imc)
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(SetBool, '~/excite', self._on_excite)
         # timers
         self._stale_timer = self.create_timer(config.stale_timeout_s / STALE_CHECKS,
                                               self._on_stale_timer, clock=steady)
@@ -148,6 +151,22 @@ class AxisControllerNode(Node):
         response.success = True
         response.message = ('reset at the next sample: reference := measured position, '
                             'held force kept, set-point queue cleared')
+        return response
+
+    def _on_excite(self, request: SetBool.Request, response: SetBool.Response):
+        reason = self.loop.request_excitation(bool(request.data))
+        exc = self.loop.config.excitation
+        response.success = not reason
+        if reason:
+            response.message = f'refused: {reason}'
+        elif request.data:
+            amplitude = (f'{exc.force_amplitude_n:g} N on the force output'
+                         if exc.input == 'force'
+                         else f'{exc.reference_amplitude_m:g} m on the reference')
+            response.message = (f'excitation from the next sample: {exc.signal} {amplitude}, '
+                                f'{exc.f_min_hz:g}-{exc.f_max_hz:g} Hz, {exc.duration_s:g} s')
+        else:
+            response.message = 'excitation fades out from the next sample'
         return response
 
     # -- parameters ----------------------------------------------------------------------------
