@@ -31,6 +31,12 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- study and tune: the sweep runs on a local process pool or a Dask distributed cluster
+       pinned dask==2026.8.0, distributed==2026.8.0 in requirements.txt; rosdep keys
+       python3-dask / python3-distributed were not checked here (no rosdep on this machine):
+       if they do not resolve, pip install them) -->
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <!-- independent references in the tests: rosbags reads the bags back, mypy builds the

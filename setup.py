@@ -20,6 +20,8 @@ CONSOLE_SCRIPTS = [
     'bringup = friction_drive_axis.cli.bringup:main',
     'recorder = friction_drive_axis.nodes.entry_points:recorder',
     'analyze_bag = friction_drive_axis.cli.analyze_bag:main',
+    'study = friction_drive_axis.cli.study:main',
+    'tune = friction_drive_axis.cli.tune:main',
 ]
 
 # ---------------------------------------------------------------------------------------------
@@ -30,7 +32,8 @@ CONSOLE_SCRIPTS = [
 # ---------------------------------------------------------------------------------------------
 COMPILED_MODULES = ['core.plant.actuator', 'core.plant.encoder', 'core.plant.friction',
                     'core.plant.model', 'core.control.controller', 'core.control.filters',
-                    'core.control.imc', 'core.control.pid', 'core.control.reference',
+                    'core.control.excitation', 'core.control.imc', 'core.control.pid',
+                    'core.control.reference',
                     'core.control.setpoints', 'core.simulation.closed_loop', 'timebase']
 
 

@@ -333,7 +333,7 @@ def run_campaign(args, out: TextIO = sys.stdout) -> int:
         return fail(PROG, f'cannot run the campaign: {err}')
     work_dir = Path(tempfile.mkdtemp(prefix='campaign-'))
     run_dir, params = prepare(base, Path(args.out), work_dir)
-    args.params = str(params)
+    args.params = [str(params)]  # the merged files (the run folder keeps it)
     args.record = True
     started = time.monotonic()
 

@@ -11,10 +11,10 @@ import math
 import os
 from pathlib import Path
 import sys
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Sequence, Union
 
 from friction_drive_axis.core.config.axis import AxisConfig
-from friction_drive_axis.core.config.params_file import load_params_file
+from friction_drive_axis.core.config.params_file import load_params_files
 from friction_drive_axis.share import config_path
 
 DEFAULT_CONFIG = 'axis_sim.yaml'
@@ -31,9 +31,20 @@ def default_config_path() -> Path:
     return config_path(DEFAULT_CONFIG)
 
 
-def load_config(path: Optional[str]) -> AxisConfig:
-    """Load ``path``, or the shipped ``config/axis_sim.yaml`` when None."""
-    return load_params_file(path or default_config_path())
+def params_paths(paths: Union[None, str, Sequence[str]]) -> list:
+    """Return the parameters files to use, in order: the shipped one when none is given."""
+    if not paths:
+        return [default_config_path()]
+    return [Path(paths)] if isinstance(paths, str) else [Path(p) for p in paths]
+
+
+def load_config(paths: Union[None, str, Sequence[str]]) -> AxisConfig:
+    """
+    Load one parameters file or several in order (later ones win), or the shipped one.
+
+    :param paths: a path, a list of paths (e.g. ``bringup --params A --params B``) or None.
+    """
+    return load_params_files(params_paths(paths))
 
 
 def fail(prog: str, message: str, code: int = EXIT_USAGE) -> int:

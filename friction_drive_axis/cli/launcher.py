@@ -2,8 +2,9 @@
 Start the axis nodes as separate processes, copy their output, stop them together.
 
 The engine of ``bringup`` (and of its ``--campaign``): :func:`bring_up` starts ``driver``,
-``controller``, ``step_sequencer`` and ``recorder`` with ``--ros-args --params-file FILE -r
-__ns:=NAMESPACE``, prints each process's output lines prefixed with its name (and keeps them in
+``controller``, ``step_sequencer`` and ``recorder`` with ``--ros-args --params-file FILE
+[--params-file OVERLAY ...] -r __ns:=NAMESPACE`` (every node gets every file, in order: later
+files win, as rcl applies them), prints each process's output lines prefixed with its name (and keeps them in
 ``DIR/<name>.log``), and stops all of them (SIGINT, then SIGKILL after the grace time, by PID)
 on Ctrl-C / SIGTERM or as soon as one of them exits. It takes an optional *job*, a function run
 in a worker thread once the processes are started; its return value is the exit code, and the
@@ -22,9 +23,8 @@ import threading
 from typing import Any, Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 from friction_drive_axis.cli import processes
-from friction_drive_axis.cli.common import (default_config_path, EXIT_FAILURE, EXIT_INTERRUPTED,
-                                            EXIT_OK, fail)
-from friction_drive_axis.core.config.params_file import load_params_file
+from friction_drive_axis.cli.common import (EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, fail,
+                                            load_config, params_paths)
 from friction_drive_axis.errors import AxisError
 from friction_drive_axis.interface import NODES
 
@@ -59,6 +59,7 @@ class ProcessGroup:
 
     :param env: the environment of every process (see :func:`make_env`).
     :param params_file: the ROS parameters file every process is given.
+    :param overlays: further parameters files every process is given after it (later win).
     :param namespace: absolute namespace of the nodes, e.g. ``/axis``.
     :param log_dir: where each process's output file goes.
     :param out: where the prefixed output lines are printed.
@@ -72,6 +73,7 @@ class ProcessGroup:
     out: TextIO = sys.stdout
     grace_s: float = 5.0
     children: List[Child] = field(default_factory=list)
+    overlays: Sequence[Path] = ()
 
     def say(self, name: str, line: str) -> None:
         """Print one line prefixed with ``[name]``."""
@@ -81,9 +83,10 @@ class ProcessGroup:
     def start(self, name: str, executable: str, ros_args: Sequence[str] = ()) -> Child:
         """Start one executable with the parameters file and the namespace."""
         log_path = self.log_dir / f'{name}.log'
+        files = [arg for path in self.overlays for arg in ('--params-file', str(path))]
         proc = processes.spawn(executable, self.env, params_file=self.params_file,
-                               namespace=self.namespace, ros_args=ros_args, log_path=log_path,
-                               own_group=True)
+                               namespace=self.namespace, ros_args=[*files, *ros_args],
+                               log_path=log_path, own_group=True)
         child = Child(name, proc, log_path)
         self.children.append(child)
         self.say(PROG, f'{name}: {executable} started, pid {proc.pid}, output {log_path}')
@@ -185,10 +188,11 @@ def bring_up(args: Any, job: Optional[Job] = None,
         2 for a usage error (nothing started).
     """
     try:
-        params = Path(args.params) if args.params else default_config_path()
-        load_params_file(params)  # a clear error now rather than three failing nodes
+        files = params_paths(args.params)
+        load_config(files)  # a clear error now rather than three failing nodes
     except (AxisError, OSError) as err:
         return fail(PROG, f'cannot use the parameters file: {err}')
+    params, overlays = files[0], files[1:]
     if not args.namespace.startswith('/'):
         return fail(PROG, f'--namespace must be absolute (start with "/"), got '
                     f'{args.namespace!r}')
@@ -220,9 +224,10 @@ def bring_up(args: Any, job: Optional[Job] = None,
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    group = ProcessGroup(env, params, args.namespace, log_dir, out, args.grace)
-    group.say(PROG, f'{params} in {args.namespace}, ROS_DOMAIN_ID {env["ROS_DOMAIN_ID"]}'
-              + (', loopback only' if args.localhost else ''))
+    group = ProcessGroup(env, params, args.namespace, log_dir, out, args.grace,
+                         overlays=overlays)
+    group.say(PROG, f'{" + ".join(str(f) for f in files)} in {args.namespace}, ROS_DOMAIN_ID '
+              f'{env["ROS_DOMAIN_ID"]}' + (', loopback only' if args.localhost else ''))
     code = EXIT_OK
     try:
         for name, executable in nodes:

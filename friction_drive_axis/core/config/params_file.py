@@ -16,7 +16,7 @@ Nested mappings flatten to dotted ROS parameter names (``imc.cutoff_hz``), as rc
 
 from pathlib import Path
 import re
-from typing import Any, Dict, IO, Mapping, Union
+from typing import Any, Dict, IO, Mapping, Sequence, Union
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.schema import flatten_mapping, from_flat, leaves, to_flat
@@ -89,6 +89,18 @@ def load_params_file(path: Union[str, Path]) -> AxisConfig:
     """Load a ROS 2 parameters file; see :func:`parse_params`."""
     with open(path, encoding='utf-8') as stream:
         return parse_params(load_params_tree(stream))
+
+
+def load_params_files(paths: Sequence[Union[str, Path]]) -> AxisConfig:
+    """
+    Load several parameters files in order, later files overriding earlier ones (as rcl does
+    with several ``--params-file``): e.g. the shipped file and a tuning overlay.
+    """
+    config = AxisConfig()
+    for path in paths:
+        with open(path, encoding='utf-8') as stream:
+            config = parse_params(load_params_tree(stream), base=config)
+    return config
 
 
 def node_parameters(config: AxisConfig, node: str) -> Dict[str, Any]:
