@@ -14,7 +14,7 @@ For analysis tests, benchmarks and for trying ``analyze_bag`` / Foxglove without
 
 from dataclasses import replace
 from pathlib import Path
-from typing import List, Optional
+from typing import List, Optional, Sequence, Tuple
 
 from friction_drive_axis import interface
 from friction_drive_axis.bag.bag_folder import Recording
@@ -45,7 +45,8 @@ _STATE_SIGNALS = {'target_m': 'target_m', 'reference_m': 'reference_m', 'positio
                   'imc_a_pred_m_s2': 'imc_a_pred_m_s2', 'imc_a_meas_m_s2': 'imc_a_meas_m_s2',
                   'imc_error_filtered_m_s2': 'imc_error_filtered_m_s2',
                   'imc_estimate_n': 'imc_estimate_n', 'imc_compensation_n': 'imc_compensation_n',
-                  'output_n': 'command_n', 'applied_n': 'applied_n'}
+                  'output_n': 'command_n', 'applied_n': 'applied_n',
+                  'excitation_n': 'excitation_n', 'excitation_m': 'excitation_m'}
 
 
 def step_reports(config: AxisConfig, plan: StepPlan, result: SimulationResult, controller: str,
@@ -69,8 +70,8 @@ def step_reports(config: AxisConfig, plan: StepPlan, result: SimulationResult, c
 def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
                         controller: str = 'pid+imc', namespace: str = interface.DEFAULT_NAMESPACE,
                         recorder: Optional[RecorderConfig] = None, latency_ns: int = 150_000,
-                        events: bool = True, params_text: Optional[str] = None
-                        ) -> SimulationResult:
+                        events: bool = True, params_text: Optional[str] = None,
+                        excitations: Sequence[Tuple[int, bool]] = ()) -> SimulationResult:
     """
     Simulate ``plan`` and write it as a bag folder at ``path`` (which must not exist).
 
@@ -83,11 +84,12 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     :param latency_ns: receive time minus stamp of every message.
     :param events: write ``step_events`` (else only the signals and set-points).
     :param params_text: the parameters-file text to store (default: the config, dumped).
+    :param excitations: ``(time_ns, start)`` of the controller's excitation (``~/excite``).
     :returns: the simulation.
     """
     cfg = with_overrides(with_controller(config, controller),
                          {'sequencer.dwell_s': ns_to_s(plan.dwell_ns)})
-    result = simulate(cfg, plan)
+    result = simulate(cfg, plan, excitations)
     definitions = MessageDefinitions()
     recording = Recording(Path(path), recorder or RecorderConfig(), definitions, 'jazzy')
     text = params_text or yaml.safe_dump(to_params_tree(cfg), sort_keys=False)

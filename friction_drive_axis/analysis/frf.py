@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Dict, List, Optional, Tuple
 
+from friction_drive_axis.analysis.parameter_changes import config_at, relevant_changes
 from friction_drive_axis.analysis.recorded import RecordedRun
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.excitation import ExcitationConfig
@@ -218,8 +219,9 @@ def _records(run: RecordedRun) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
     stamp = cs.stamp_ns[order]
     keep = np.concatenate(([True], np.diff(stamp) > 0))
     rows = order[keep]
-    return cs.stamp_ns[rows], {n: cs.column(n)[rows] for n in needed + ('imc_compensation_n',)
-                               if n in cs.names}
+    cols = {n: cs.column(n)[rows] for n in needed + ('imc_compensation_n',) if n in cs.names}
+    cols['log_ns'] = cs.log_ns[rows]
+    return cs.stamp_ns[rows], cols
 
 
 def frf_of_run(run: RecordedRun, config: Optional[AxisConfig] = None) -> List[FrfResult]:
@@ -235,10 +237,13 @@ def frf_of_run(run: RecordedRun, config: Optional[AxisConfig] = None) -> List[Fr
         raise BagError(f'{run.path} holds no usable configuration ({run.config_source}).')
     stamp, cols = _records(run)
     period_ns = config.shared.period_ns
+    changes = relevant_changes(run.namespace, run.parameter_changes)
     out = []
     for name, on_reference in (('excitation_n', False), ('excitation_m', True)):
         for begin, end in excitation_spans(stamp, cols[name], period_ns):
-            out.append(_one(config, stamp, cols, name, on_reference, begin, end))
+            # the excitation.* and controller parameters in effect when it started
+            at = config_at(config, changes, int(cols['log_ns'][begin]), []) if changes else config
+            out.append(_one(at, stamp, cols, name, on_reference, begin, end))
     if not out:
         raise BagError(f'{run.path} holds no excitation: excitation_n and excitation_m are zero '
                        'throughout (start one with the controller\'s ~/excite).')

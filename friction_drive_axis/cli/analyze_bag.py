@@ -4,7 +4,7 @@
 Usage::
 
     analyze_bag BAG [--json] [--csv DIR] [--plots DIR] [--html FILE] [--compare OTHER]
-                [--ignore-events] [--namespace NS] [--no-nominal]
+                [--ignore-events] [--namespace NS] [--no-nominal] [--frf] [--identify]
 
 BAG is a ``.mcap`` file or a rosbag2 bag folder (``metadata.yaml`` + ``.mcap`` files). The steps
 come from ``step_events`` (or, with ``--ignore-events`` or without events, from the set-point
@@ -12,7 +12,11 @@ changes); their metrics are recomputed from the recorded ``joint_states`` with t
 ``analyze_steps`` (the function ``simulate`` and the sequencer use) and the configuration stored
 in the bag; Delta-t against a frictionless re-simulation of each plan. Prints a table in nm and
 ms (or JSON with ``--json``). A truncated bag (killed recorder) is read up to its last complete
-chunk with a warning. Exit codes: 0 done, 2 unusable input (one sentence on stderr).
+chunk with a warning. ``--frf``: the frequency responses of every excitation the controller
+recorded (``~/excite``): plant, S, T, L with coherence, margins, the model over them (a Bode
+figure with ``--plots``/``--html``, ``frf.csv`` with ``--csv``). ``--identify``: the Dahl sigma0
+and F_r from the reverse steps, with their uncertainty, next to the configured values. Exit
+codes: 0 done, 2 unusable input (one sentence on stderr).
 """
 
 import argparse
@@ -51,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--namespace', help='axis namespace when the bag holds several axes')
     p.add_argument('--no-nominal', action='store_true',
                    help='skip the frictionless re-simulation (no delta-t)')
+    p.add_argument('--frf', action='store_true',
+                   help='frequency responses of the recorded excitations (~/excite)')
+    p.add_argument('--identify', action='store_true',
+                   help='identify the Dahl friction (sigma0, F_r) from the reverse steps')
     return p
 
 
@@ -98,6 +106,8 @@ def _analyze(path: str, args: argparse.Namespace) -> Analysis:
 def main(argv: Optional[List[str]] = None) -> int:
     """Analyze a bag; return the exit code."""
     args = build_parser().parse_args(argv)
+    if args.frf or args.identify:
+        return _frf_identify(args)
     try:
         analysis = _analyze(args.bag, args)
         compare = _analyze(args.compare, args) if args.compare else None
@@ -140,6 +150,46 @@ def main(argv: Optional[List[str]] = None) -> int:
                   'of PID')
     for note in analysis.notes:
         print(f'note: {note}')
+    return EXIT_OK
+
+
+def _frf_identify(args: argparse.Namespace) -> int:
+    """``--frf`` and/or ``--identify``: responses and friction from the bag alone."""
+    from friction_drive_axis.analysis import frf_report
+    from friction_drive_axis.analysis.frf import frf_of_run
+    from friction_drive_axis.analysis.identify import friction_of_run
+    data = {}
+    text = []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore', BagWarning)
+            run = load_run(Path(args.bag), args.namespace)
+        for note in run.warnings:
+            print(f'{PROG}: warning: {note}', file=sys.stderr)
+        if args.frf:
+            results = frf_of_run(run)
+            data['frf'] = frf_report.frf_data(results)
+            text.append(frf_report.format_frf(results))
+            image = None
+            if args.plots or args.html:
+                image = png_bytes(frf_report.bode_figure(results, Path(args.bag).name))
+                if args.plots:
+                    Path(args.plots).mkdir(parents=True, exist_ok=True)
+                    (Path(args.plots) / 'frf.png').write_bytes(image)
+            if args.csv:
+                frf_report.write_frf_csv(results, Path(args.csv) / 'frf.csv')
+            if args.html:
+                Path(args.html).write_text(
+                    '<!DOCTYPE html><html><head><meta charset="utf-8"><title>Frequency '
+                    'response</title></head><body>' + frf_report.frf_html(results, image)
+                    + '</body></html>', encoding='utf-8')
+        if args.identify:
+            est = friction_of_run(run)
+            data['friction'] = frf_report.friction_data(est)
+            text.append(frf_report.format_friction(est))
+    except (AxisError, OSError) as err:
+        return fail(PROG, str(err).rstrip('.') + '.')
+    print(dump_json(data) if args.json else '\n'.join(text))
     return EXIT_OK
 
 
