@@ -144,7 +144,7 @@ class ExcitationPlayer:
         """Return this sample's value and advance; 0 and inactive once the signal is over."""
         k = self._k
         if not self.active or k >= self._n:
-            if self.active:
+            if self.active and not self.reason:
                 self.reason = 'completed'
             self.active = False
             self.value = 0.0
