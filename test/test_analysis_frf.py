@@ -85,10 +85,10 @@ def test_large_amplitude_approaches_the_rigid_mass(tmp_path, small):
 
 def test_reference_excitation_gives_the_closed_loop(tmp_path):
     result = excited_bag(tmp_path / 'ref', {
-        'controller.excitation.input': 'reference', 'controller.excitation.slope': 0.0,
+        'controller.excitation.injection': 'reference', 'controller.excitation.slope': 0.0,
         'controller.excitation.reference_amplitude_m': 20e-9,
         'controller.excitation.f_max_hz': 200.0, 'controller.excitation.duration_s': 3.0})[0]
-    assert result.input == 'reference'
+    assert result.injection == 'reference'
     model = result.model['L_sigma0']  # broken at the loop error: the IMC inside the plant
     for name, expected in (('L', model), ('T', model / (1.0 + model))):
         resp = result.responses[name]
@@ -114,7 +114,7 @@ def test_analyze_bag_frf_writes_json_csv_and_figure(tmp_path, capsys):
     assert code == 0
     import json
     data = json.loads(capsys.readouterr().out)
-    assert data['frf'][0]['input'] == 'force' and data['frf'][0]['margins']['crossover_hz'] > 0
+    assert data['frf'][0]['injection'] == 'force' and data['frf'][0]['margins']['crossover_hz'] > 0
     assert (tmp_path / 'frf.csv').read_text().count('\n') == len(data['frf'][0]['freqs_hz']) + 1
     assert (tmp_path / 'frf.png').stat().st_size > 10_000
     assert 'Frequency response' in (tmp_path / 'frf.html').read_text()

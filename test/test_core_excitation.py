@@ -1,4 +1,4 @@
-"""The excitation: waveforms, bumpless fades, refusals, and the controller node's ~/excite logic."""
+"""The excitation: waveforms, bumpless fades, refusals and the controller node's ~/excite logic."""
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.excitation import ExcitationConfig
@@ -37,14 +37,14 @@ def test_multisine_lines_are_log_spaced_on_the_period_grid():
 def test_a_stop_fades_out_and_a_cancel_ends_at_once():
     player = ExcitationPlayer()
     player.start([1.0] * 1000, False, 10)
-    assert [player.next() for _ in range(3)] == [1.0, 1.0, 1.0]
+    assert [player.sample() for _ in range(3)] == [1.0, 1.0, 1.0]
     player.stop('test')
-    fade = [player.next() for _ in range(12)]
+    fade = [player.sample() for _ in range(12)]
     assert fade[0] == 1.0 and fade[10] == 0.0 and fade[11] == 0.0 and not player.active
     assert all(a >= b for a, b in zip(fade, fade[1:])) and player.reason == 'test'
     player.start([1.0] * 10, True, 5)
     player.cancel('off')
-    assert player.next() == 0.0 and player.reason == 'off'
+    assert player.sample() == 0.0 and player.reason == 'off'
 
 
 def test_bad_settings_are_refused_with_the_reason():

@@ -15,11 +15,14 @@ SWEEP = Sweep(AxisConfig(), (('controller.imc.cutoff_hz', (100.0, 300.0)),
                'controller': 'pid+imc'})
 
 
+def equal(u, v) -> bool:
+    return u == v or (isinstance(u, float) and math.isnan(u) and math.isnan(v))
+
+
 def same(a, b) -> bool:
-    return len(a) == len(b) and all(
-        x.keys() == y.keys() and all(x[k] == y[k] or (isinstance(x[k], float)
-                                                       and math.isnan(x[k]) and math.isnan(y[k]))
-                                     for k in x) for x, y in zip(a, b))
+    """Tell whether two result lists are equal value for value (nan equal to nan)."""
+    return len(a) == len(b) and all(x.keys() == y.keys() and all(equal(x[k], y[k]) for k in x)
+                                    for x, y in zip(a, b))
 
 
 @pytest.fixture(scope='module')

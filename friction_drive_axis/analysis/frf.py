@@ -65,7 +65,7 @@ class Response:
 class FrfResult:
     """The responses estimated from one excitation, and the model's next to them."""
 
-    input: str
+    injection: str
     signal: str
     start_ns: int
     end_ns: int
@@ -197,7 +197,7 @@ def _ratios(sxx: np.ndarray, cross: Dict[str, np.ndarray], coh: Dict[str, np.nda
 # -- from a bag ----------------------------------------------------------------------------------
 def excitation_spans(stamp_ns: np.ndarray, x: np.ndarray, period_ns: int
                      ) -> List[Tuple[int, int]]:
-    """Return ``[begin, end)`` index spans where the excitation is non-zero on consecutive ticks."""
+    """Return the ``[begin, end)`` spans where the excitation is non-zero on consecutive ticks."""
     active = np.flatnonzero(x != 0.0)
     if not active.size:
         return []
@@ -214,7 +214,7 @@ def _records(run: RecordedRun) -> Tuple[np.ndarray, Dict[str, np.ndarray]]:
     if len(cs) == 0 or missing:
         raise BagError(f'{run.path} holds no excitation: controller_state has '
                        + ('no samples' if len(cs) == 0 else f'no {", ".join(missing)}')
-                       + ' (record a run with the controller\'s ~/excite).')
+                       + " (record a run with the controller's ~/excite).")
     order = np.argsort(cs.stamp_ns, kind='stable')
     stamp = cs.stamp_ns[order]
     keep = np.concatenate(([True], np.diff(stamp) > 0))
@@ -246,13 +246,13 @@ def frf_of_run(run: RecordedRun, config: Optional[AxisConfig] = None) -> List[Fr
             out.append(_one(at, stamp, cols, name, on_reference, begin, end))
     if not out:
         raise BagError(f'{run.path} holds no excitation: excitation_n and excitation_m are zero '
-                       'throughout (start one with the controller\'s ~/excite).')
+                       "throughout (start one with the controller's ~/excite).")
     return sorted(out, key=lambda r: r.start_ns)
 
 
 def _one(config: AxisConfig, stamp: np.ndarray, cols: Dict[str, np.ndarray], name: str,
          on_reference: bool, begin: int, end: int) -> FrfResult:
-    exc = config.controller.excitation.replace(input='reference' if on_reference else 'force')
+    exc = config.controller.excitation.replace(injection='reference' if on_reference else 'force')
     rate = config.shared.rate_hz
     ramp = round(exc.ramp_s * rate)
     a, b = begin + ramp, end - ramp
@@ -268,7 +268,7 @@ def _one(config: AxisConfig, stamp: np.ndarray, cols: Dict[str, np.ndarray], nam
     comp = cols.get('imc_compensation_n')
     imc = bool(comp is not None and np.any(comp[begin:end] != 0.0))
     y = cols['position_m'][sl]
-    result = FrfResult(exc.input, exc.signal, int(stamp[a]), int(stamp[b - 1]),
+    result = FrfResult(exc.injection, exc.signal, int(stamp[a]), int(stamp[b - 1]),
                        float(np.max(np.abs(x))), imc, freqs, responses,
                        margins(freqs, responses['L'].values), float(np.std(y)),
                        float(np.ptp(y)))
@@ -285,7 +285,7 @@ def add_model(result: FrfResult, config: AxisConfig) -> None:
     plant = config.driver.plant
     sigma0 = (plant.friction.initial_stiffness_n_per_m
               if plant.friction.model != 'none' else 0.0)
-    loop = error_loop if result.input == 'reference' else force_input_loop
+    loop = error_loop if result.injection == 'reference' else force_input_loop
     for label, k in (('sigma0', sigma0), ('rigid', 0.0)):
         p = plant_frf(plant, config.shared, result.freqs_hz, k)
         lm = loop(config.controller, config.shared, p, result.freqs_hz, result.imc_engaged)

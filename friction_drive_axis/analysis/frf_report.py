@@ -27,7 +27,7 @@ def frf_data(results: Sequence[FrfResult]) -> List[Dict[str, Any]]:
     out = []
     for r in results:
         item: Dict[str, Any] = {
-            'input': r.input, 'signal': r.signal, 'start_s': ns_to_s(r.start_ns),
+            'injection': r.injection, 'signal': r.signal, 'start_s': ns_to_s(r.start_ns),
             'duration_s': r.duration_s, 'amplitude': r.amplitude, 'imc_engaged': r.imc_engaged,
             'motion_rms_m': r.motion_rms_m, 'motion_peak_to_peak_m': r.motion_peak_m,
             'freqs_hz': r.freqs_hz.tolist(), 'margins': r.margins.as_dict(),
@@ -56,8 +56,8 @@ def format_frf(results: Sequence[FrfResult]) -> str:
     """Return one paragraph per excitation for the terminal."""
     lines = []
     for item, r in zip(frf_data(results), results):
-        amp = (f'{r.amplitude:.3g} N' if r.input == 'force' else f'{r.amplitude * 1e9:.3g} nm')
-        lines.append(f'excitation at {item["start_s"]:.3f} s: {r.signal} on the {r.input} '
+        amp = (f'{r.amplitude:.3g} N' if r.injection == 'force' else f'{r.amplitude * 1e9:.3g} nm')
+        lines.append(f'excitation at {item["start_s"]:.3f} s: {r.signal} on the {r.injection} '
                      f'({amp} peak, {r.freqs_hz[0]:g}-{r.freqs_hz[-1]:g} Hz, {len(r.freqs_hz)} '
                      f'lines, {r.duration_s:.2f} s analysed, IMC '
                      f'{"engaged" if r.imc_engaged else "off"}); motion '
@@ -79,7 +79,7 @@ def write_frf_csv(results: Sequence[FrfResult], path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, 'w', newline='', encoding='utf-8') as stream:
         writer = csv.writer(stream)
-        head = ['excitation', 'input', 'freq_hz']
+        head = ['excitation', 'injection', 'freq_hz']
         for name in ('plant', 'S', 'T', 'L'):
             head += [f'{name}_db', f'{name}_deg', f'{name}_coherence']
         head += ['model_plant_sigma0_db', 'model_plant_sigma0_deg', 'model_plant_rigid_db',
@@ -89,7 +89,7 @@ def write_frf_csv(results: Sequence[FrfResult], path: Path) -> Path:
             ms = r.model['plant_sigma0']
             mr = r.model['plant_rigid']
             for i, f in enumerate(r.freqs_hz):
-                row: List[Any] = [k, r.input, repr(float(f))]
+                row: List[Any] = [k, r.injection, repr(float(f))]
                 for name in ('plant', 'S', 'T', 'L'):
                     resp = r.responses[name]
                     row += [repr(float(resp.magnitude_db[i])), repr(float(resp.phase_deg[i])),
@@ -109,7 +109,7 @@ def bode_figure(results: Sequence[FrfResult], title: str = '') -> Figure:
     pm, pp, pc = (fig.add_subplot(grid[i, 0]) for i in range(3))
     lm, lp, lc = (fig.add_subplot(grid[i, 1]) for i in range(3))
     for k, r in enumerate(results):
-        label = (f'{r.input} {r.signal} {r.motion_rms_m * 1e9:.0f} nm RMS '
+        label = (f'{r.injection} {r.signal} {r.motion_rms_m * 1e9:.0f} nm RMS '
                  f'({"IMC" if r.imc_engaged else "PID"})')
         f = r.freqs_hz
         for (mag_ax, ph_ax, co_ax), name in (((pm, pp, pc), 'plant'), ((lm, lp, lc), 'L')):
@@ -153,7 +153,7 @@ def frf_html(results: Sequence[FrfResult], image: Optional[bytes]) -> str:
     parts = ['<h2>Frequency response</h2>']
     rows = []
     for item, r in zip(frf_data(results), results):
-        rows.append([f'{item["start_s"]:.2f}', f'{r.input} {r.signal}',
+        rows.append([f'{item["start_s"]:.2f}', f'{r.injection} {r.signal}',
                      f'{r.motion_rms_m * 1e9:.1f}', f'{item["coherent_fraction"] * 100:.0f} %',
                      f'{item["plant_vs_sigma0"]["median_abs_db"]:.2f}',
                      f'{item["plant_vs_rigid"]["median_abs_db"]:.2f}',

@@ -12,7 +12,8 @@ drag and the encoder's noise), then low-passed with a zero-phase Butterworth
 fitted on its own, from the step to its farthest point: the package's Dahl model
 (:class:`~friction_drive_axis.core.plant.friction.DahlFriction`) is driven along the monotone
 envelope of the step's filtered displacement (the encoder's noise would otherwise make the model
-reverse where the carriage does not) from the force measured at rest before it, and ``(sigma0, F_r)`` minimise the difference to ``F_d``
+reverse where the carriage does not) from the force measured at rest before it, and
+``(sigma0, F_r)`` minimise the difference to ``F_d``
 (``scipy.optimize.least_squares``). The estimate is the median over the steps, its uncertainty
 the standard error of the mean over them (with one step: the fit's own, from its Jacobian).
 The rolling resistance is identifiable only when the steps reach a good part of ``F_r /
@@ -144,7 +145,7 @@ def identify_friction(t_s: np.ndarray, y: np.ndarray, acted: np.ndarray, config:
     :raises BagError: no step to fit.
     """
     if not steps:
-        raise BagError('no reverse steps to identify the friction from (run the sequencer\'s '
+        raise BagError("no reverse steps to identify the friction from (run the sequencer's "
                        'reverse pattern; micrometre steps give F_r as well as sigma0).')
     rate = config.shared.rate_hz
     sos = butter(2, SMOOTHING_HZ, output='sos', fs=rate)
@@ -202,7 +203,7 @@ def friction_of_run(run: RecordedRun, config: Optional[AxisConfig] = None) -> Fr
     reverse = [s for s in analysis.steps if s.metrics.first_after_reversal]
     if not reverse:
         raise BagError(f'{run.path} holds no reverse steps ({len(analysis.steps)} step(s), none '
-                       'reversing the direction): run the sequencer\'s reverse pattern to '
+                       "reversing the direction): run the sequencer's reverse pattern to "
                        'identify the friction.')
     js = run.joint_states
     order = np.argsort(js.stamp_ns, kind='stable')

@@ -3,7 +3,8 @@
 
 Usage::
 
-    bringup [--params FILE [--params OVERLAY ...]] [--namespace /axis] [--localhost] [--domain-id N] [--no-record]
+    bringup [--params FILE [--params OVERLAY ...]] [--namespace /axis] [--localhost]
+            [--domain-id N] [--no-record]
             [--no-sequencer] [--log-dir DIR] [--grace S]
             [--campaign [--out runs] [--sizes 25e-9,50e-9] [--patterns updown,reverse]
                         [--steps 4] [--dwell 1.0]]
@@ -11,7 +12,8 @@ Usage::
 Starts ``driver``, ``controller``, ``step_sequencer`` and ``recorder`` (not with ``--no-record``;
 it records to the file's ``recorder.output_dir``, ``runs`` by default)
 with ``--ros-args --params-file FILE -r __ns:=NAMESPACE`` (several ``--params``: every node
-gets every file, in order, later files win, e.g. the shipped file then a ``tune`` overlay), prints each process's output lines
+gets every file, in order, later files win, e.g. the shipped file then a ``tune`` overlay),
+prints each process's output lines
 prefixed with its name, and stops all of them (SIGINT, then SIGKILL after ``--grace`` seconds,
 by PID) on Ctrl-C / SIGTERM (exit code 0) or as soon as one of them exits (exit code 1).
 ``--localhost`` applies the shipped loopback-only Fast DDS profile. It stands in for a launch

@@ -11,7 +11,7 @@ import math
 import os
 from pathlib import Path
 import sys
-from typing import Any, Callable, Optional, Sequence, Union
+from typing import Any, Callable, Sequence, Union
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import load_params_files

@@ -4,7 +4,8 @@ Start the axis nodes as separate processes, copy their output, stop them togethe
 The engine of ``bringup`` (and of its ``--campaign``): :func:`bring_up` starts ``driver``,
 ``controller``, ``step_sequencer`` and ``recorder`` with ``--ros-args --params-file FILE
 [--params-file OVERLAY ...] -r __ns:=NAMESPACE`` (every node gets every file, in order: later
-files win, as rcl applies them), prints each process's output lines prefixed with its name (and keeps them in
+files win, as rcl applies them), prints each process's output lines prefixed with its name
+(and keeps them in
 ``DIR/<name>.log``), and stops all of them (SIGINT, then SIGKILL after the grace time, by PID)
 on Ctrl-C / SIGTERM or as soon as one of them exits. It takes an optional *job*, a function run
 in a worker thread once the processes are started; its return value is the exit code, and the

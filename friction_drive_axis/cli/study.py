@@ -25,7 +25,8 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence
 
-from friction_drive_axis.cli.common import closed_pipe_is_quiet, dump_json, EXIT_OK, fail, load_config
+from friction_drive_axis.cli.common import (closed_pipe_is_quiet, dump_json, EXIT_OK, fail,
+                                            load_config)
 from friction_drive_axis.cli.sweep_runner import run_sweep
 from friction_drive_axis.core.simulation.sweep import METRICS, parse_axis, PLAN_KEYS, Sweep
 from friction_drive_axis.errors import AxisError

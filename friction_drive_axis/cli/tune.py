@@ -1,5 +1,5 @@
 """
-``tune``: PID gains, D-filter, anti-windup time and IMC cut-off for a goal, as a parameters overlay.
+``tune``: PID gains, D filter, anti-windup time and IMC cut-off for a goal, as an overlay file.
 
 Usage::
 
@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     goal.add_argument('--fastest', type=float, metavar='DEG',
                       help='fastest crossover with at least this phase margin')
     p.add_argument('--config', action='append', help='parameters file(s) of the model (default: '
-                   'the bag\'s configuration, else config/axis_sim.yaml)')
+                   "the bag's configuration, else config/axis_sim.yaml)")
     p.add_argument('--out', default='tuned.yaml', help='overlay to write (default: tuned.yaml)')
     p.add_argument('--seeds', default='1-2', help='seeds of the candidate study (default: 1-2)')
     run = p.add_mutually_exclusive_group()
@@ -99,7 +99,7 @@ def measured_axis(bag: str, config: Optional[AxisConfig]) -> Dict[str, Any]:
     except BagError as err:
         out['notes'].append(f'noise not measured: {err}')
     try:
-        frfs = [r for r in frf_of_run(run, config) if r.input == 'force']
+        frfs = [r for r in frf_of_run(run, config) if r.injection == 'force']
         if frfs:
             out['frf'] = frfs[0]
     except BagError as err:
@@ -230,7 +230,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(format_result(result))
         if 'measured_plant_margins' in result:
             m = result['measured_plant_margins']
-            print(f'on the measured plant (the bag\'s excitation): crossover '
+            print(f"on the measured plant (the bag's excitation): crossover "
                   f'{m["crossover_hz"]:.1f} Hz, phase margin {m["phase_margin_deg"]:.1f} deg')
         for note in measured['notes']:
             print(f'note: {note}')

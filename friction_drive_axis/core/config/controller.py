@@ -67,13 +67,14 @@ class ProfileConfig(Section):
 class ControllerConfig(Section):
     """The PID + IMC controller node (``axis_controller``)."""
 
+    #: the signal ``~/excite`` adds (:mod:`friction_drive_axis.core.config.excitation`)
+    excitation: ExcitationConfig = section(ExcitationConfig)
     stale_timeout_s: float = param(0.05, 'Wall time without joint_states before the '
                                    'controller stops commanding', unit='s', low=1e-3,
                                    high=10.0)
     pid: PidConfig = section(PidConfig)
     imc: ImcConfig = section(ImcConfig)
     profile: ProfileConfig = section(ProfileConfig)
-    excitation: ExcitationConfig = section(ExcitationConfig)
 
 
 def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None:

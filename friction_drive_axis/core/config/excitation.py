@@ -24,12 +24,12 @@ class ExcitationConfig(Section):
     signal: str = param('multisine', 'Waveform: multisine (log-spaced lines, Schroeder phases, '
                         'periodic), chirp (logarithmic sweep) or stepped_sine (one line at a '
                         'time)', choices=SIGNALS)
-    input: str = param('force', 'Where it enters: force = added to the force output; '
-                       'reference = added to the reference the loop error is formed from',
-                       choices=INPUTS)
-    force_amplitude_n: float = param(0.2, 'Peak of the force excitation (input force)',
+    injection: str = param('force', 'Where it enters: force = added to the force output; '
+                           'reference = added to the reference the loop error is formed from',
+                           choices=INPUTS)
+    force_amplitude_n: float = param(0.2, 'Peak of the force excitation (injection force)',
                                      unit='N', low=0.0, high=1e4)
-    reference_amplitude_m: float = param(10e-9, 'Peak of the reference excitation (input '
+    reference_amplitude_m: float = param(10e-9, 'Peak of the reference excitation (injection '
                                          'reference)', unit='m', low=0.0, high=1e-3)
     f_min_hz: float = param(10.0, 'Lowest excited frequency', unit='Hz', low=0.01, high=1e5)
     f_max_hz: float = param(500.0, 'Highest excited frequency (below rate_hz / 2)', unit='Hz',

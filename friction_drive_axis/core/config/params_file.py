@@ -93,8 +93,9 @@ def load_params_file(path: Union[str, Path]) -> AxisConfig:
 
 def load_params_files(paths: Sequence[Union[str, Path]]) -> AxisConfig:
     """
-    Load several parameters files in order, later files overriding earlier ones (as rcl does
-    with several ``--params-file``): e.g. the shipped file and a tuning overlay.
+    Load several parameters files in order, later files overriding earlier ones.
+
+    As rcl does with several ``--params-file``: e.g. the shipped file, then a ``tune`` overlay.
     """
     config = AxisConfig()
     for path in paths:

@@ -167,7 +167,7 @@ class AxisController:
             return (f'the reference is moving: the target changed '
                     f'{self.still_samples * self.dt_s * 1e3:.1f} ms ago, less than '
                     f'excitation.quiet_s = {exc.quiet_s:g} s (a step is running)')
-        if exc.input == 'force':
+        if exc.injection == 'force':
             peak = exc.force_amplitude_n + abs(self.held_force_n())
             if peak > self.dac.force_max_n:
                 return (f'excitation.force_amplitude_n {exc.force_amplitude_n:g} N on top of '
@@ -178,7 +178,7 @@ class AxisController:
     def start_excitation(self) -> None:
         """Start the configured excitation at the next update (bumpless: it fades in)."""
         exc = self.config.excitation
-        on_reference = exc.input == 'reference'
+        on_reference = exc.injection == 'reference'
         amplitude = exc.reference_amplitude_m if on_reference else exc.force_amplitude_n
         rate = 1.0 / self.dt_s
         self.excitation.start(excitation_waveform(exc, rate, amplitude), on_reference,
@@ -227,7 +227,7 @@ class AxisController:
             self._engaged = engaged
         self.feedforward_n = ff
         if exc.active:
-            e = exc.next()
+            e = exc.sample()
             if exc.on_reference:  # the loop's error is r + e - y on every term
                 out = self.pid.update(r, y - e, self.dt_s, ff, comp)
             else:

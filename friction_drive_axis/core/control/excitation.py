@@ -15,7 +15,7 @@ of ``ramp_s`` so that switching it on and off is bumpless.
 * ``stepped_sine``: the same lines as the multisine, one at a time, each for a whole number of
   periods (the duration shared equally).
 
-:class:`ExcitationPlayer` is the part in the tick: :meth:`~ExcitationPlayer.next` returns the
+:class:`ExcitationPlayer` is the part in the tick: :meth:`~ExcitationPlayer.sample` returns the
 next sample, :meth:`~ExcitationPlayer.stop` fades out from wherever the signal is (bumpless),
 :meth:`~ExcitationPlayer.cancel` ends it at once (the output went off).
 """
@@ -140,7 +140,7 @@ class ExcitationPlayer:
         self.active = False
         self.value = 0.0
 
-    def next(self) -> float:
+    def sample(self) -> float:
         """Return this sample's value and advance; 0 and inactive once the signal is over."""
         k = self._k
         if not self.active or k >= self._n:

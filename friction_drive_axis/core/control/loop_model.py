@@ -19,6 +19,7 @@ sees: ``L_e = C P z^-d / (1 - Q z^-d ((z^-1 + z^-2) / 2 - M (1 - z^-1)^2 P / T^2
 
 from dataclasses import dataclass
 import math
+from typing import Optional, Tuple
 
 from friction_drive_axis.core.config.controller import (ControllerConfig, ImcConfig, PidConfig,
                                                         transport_delay_samples)
@@ -63,6 +64,16 @@ def imc_filter_frf(imc: ImcConfig, rate_hz: float, freqs_hz: np.ndarray) -> np.n
     return sosfreqz(sos, worN=np.asarray(freqs_hz, dtype=float), fs=rate_hz)[1]
 
 
+def _parts(controller: ControllerConfig, shared: SharedConfig, freqs_hz: np.ndarray,
+           imc_engaged: bool) -> Tuple[np.ndarray, np.ndarray, np.ndarray, Optional[np.ndarray]]:
+    """Return ``z^-1``, the transport delay ``z^-d``, ``C`` and ``Q`` (None: IMC not engaged)."""
+    rate = shared.rate_hz
+    zi = unit_delay(rate, freqs_hz)
+    delay = zi ** transport_delay_samples(shared, controller.imc)
+    q = imc_filter_frf(controller.imc, rate, freqs_hz) if imc_engaged else None
+    return zi, delay, pid_frf(controller.pid, rate, freqs_hz), q
+
+
 def force_input_loop(controller: ControllerConfig, shared: SharedConfig, plant: np.ndarray,
                      freqs_hz: np.ndarray, imc_engaged: bool) -> np.ndarray:
     """
@@ -70,17 +81,14 @@ def force_input_loop(controller: ControllerConfig, shared: SharedConfig, plant: 
 
     :param controller: the PID and IMC settings.
     :param shared: servo rate, clock mode (transport delay) and the IMC's model mass.
-    :param plant: ``P`` at ``freqs_hz`` (e.g. :func:`~friction_drive_axis.core.plant.linear.plant_frf`,
-        or a measured response).
+    :param plant: ``P`` at ``freqs_hz`` (e.g.
+        :func:`~friction_drive_axis.core.plant.linear.plant_frf`, or a measured response).
     :param imc_engaged: the IMC adds its compensation.
     """
-    rate = shared.rate_hz
-    zi = unit_delay(rate, freqs_hz)
-    delay = zi ** transport_delay_samples(shared, controller.imc)
-    c = pid_frf(controller.pid, rate, freqs_hz)
-    if not imc_engaged:
+    zi, delay, c, q = _parts(controller, shared, freqs_hz, imc_engaged)
+    if q is None:
         return c * plant * delay
-    q = imc_filter_frf(controller.imc, rate, freqs_hz)
+    rate = shared.rate_hz
     inverse = shared.mass_eq_kg * q * (1.0 - zi) ** 2 * rate * rate
     return (c + inverse) * plant * delay - q * delay * (zi + zi * zi) / 2.0
 
@@ -88,13 +96,10 @@ def force_input_loop(controller: ControllerConfig, shared: SharedConfig, plant: 
 def error_loop(controller: ControllerConfig, shared: SharedConfig, plant: np.ndarray,
                freqs_hz: np.ndarray, imc_engaged: bool) -> np.ndarray:
     """Return the open loop ``L_e`` broken at the loop error (see the module docstring)."""
-    rate = shared.rate_hz
-    zi = unit_delay(rate, freqs_hz)
-    delay = zi ** transport_delay_samples(shared, controller.imc)
-    c = pid_frf(controller.pid, rate, freqs_hz)
-    if not imc_engaged:
+    zi, delay, c, q = _parts(controller, shared, freqs_hz, imc_engaged)
+    if q is None:
         return c * plant * delay
-    q = imc_filter_frf(controller.imc, rate, freqs_hz)
+    rate = shared.rate_hz
     model = (zi + zi * zi) / 2.0 - shared.mass_eq_kg * (1.0 - zi) ** 2 * rate * rate * plant
     return c * plant * delay / (1.0 - q * delay * model)
 

@@ -148,7 +148,7 @@ class ControlLoop:
     def excitation_refusal(self) -> str:
         """Return why an excitation cannot start now ('' when it can)."""
         if self.driver_enabled is None:
-            return 'the output is off: the driver\'s state is not known yet'
+            return "the output is off: the driver's state is not known yet"
         if not self.driver_enabled:
             return 'the output is off (the driver is disabled)'
         if self.stale:

@@ -161,7 +161,7 @@ class AxisControllerNode(Node):
             response.message = f'refused: {reason}'
         elif request.data:
             amplitude = (f'{exc.force_amplitude_n:g} N on the force output'
-                         if exc.input == 'force'
+                         if exc.injection == 'force'
                          else f'{exc.reference_amplitude_m:g} m on the reference')
             response.message = (f'excitation from the next sample: {exc.signal} {amplitude}, '
                                 f'{exc.f_min_hz:g}-{exc.f_max_hz:g} Hz, {exc.duration_s:g} s')
