@@ -44,6 +44,16 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     html = (run / 'report.html').read_text()
     assert html.count('data:image/png;base64,') >= len(FIGURES)
     assert 'IMC removes' in text and '[campaign] run 2/2: pid+imc' in text
+    # the identification phase: the plant FRF (nm, two bands; um) and the friction
+    assert [f['injection'] for f in metrics['frf']] == ['force'] * 3
+    small, large = metrics['frf'][0], metrics['frf'][2]
+    assert small['motion_rms_m'] < 20e-9 < 1e-6 < large['motion_rms_m']
+    assert small['plant_vs_sigma0']['median_abs_db'] < 1.0
+    friction = metrics['friction']
+    assert abs(friction['sigma0_n_per_m'] / friction['configured_sigma0_n_per_m'] - 1) < 0.1
+    assert friction['rolling_resistance_identified']
+    assert 'Frequency response' in html and 'Friction identification' in html
+    assert (run / 'frf.png').stat().st_size > 10_000
 
 
 def test_an_interrupted_campaign_says_so_reports_what_it_recorded_and_cleans_up(
@@ -57,7 +67,8 @@ def test_an_interrupted_campaign_says_so_reports_what_it_recorded_and_cleans_up(
     ros_graph.env['TMPDIR'] = str(scratch)  # where the campaign's temporary folders go
     proc = ros_graph.spawn([processes.find_executable('bringup'), '--campaign', '--localhost',
                             '--sizes', '25e-9', '--patterns', 'reverse', '--steps', '4',
-                            '--dwell', '1.0', '--out', str(out), '--namespace', '/axis_cut'],
+                            '--dwell', '1.0', '--out', str(out), '--namespace', '/axis_cut',
+                            '--no-identify'],
                            own_group=True)
     deadline = time.monotonic() + 180
     while 'pid 25 nm reverse step 1/4' not in ros_graph.output(proc):

@@ -104,3 +104,14 @@ def test_control_loop_refuses_excite_while_a_step_runs_or_the_output_is_off():
     assert loop.ctrl.excitation.active and loop.counters['excitations'] == 1
     assert answers[-1][2][-2] != 0.0 or answers[-1][2][-1] == 0.0  # recorded in the state
     assert loop.request_excitation(False) == ''
+
+
+def test_a_disabled_output_records_zero_output_and_the_excitation_fields():
+    config = AxisConfig()
+    answers = []
+    loop = ControlLoop(config.shared, config.controller, lambda *a: answers.append(a))
+    loop.on_enabled(False)
+    loop.on_sample(0, 1e-9, 0.0)
+    fields = answers[-1][2]
+    assert len(fields) == 17 and fields[13:] == (0.0, 0.0, 0.0, 0.0)
+    assert fields[2] == 1e-9  # position_m is kept

@@ -15,7 +15,8 @@ correlate with, so the closed loop does not bias it:
 
 Multisines and stepped sines are analysed over whole periods with a rectangular window (their
 lines fall on the estimator's bins: no leakage), a chirp with Hann windows overlapping by half.
-The fades (``excitation.ramp_s``) and the first period (the loop's transient) are left out. Each
+The excited frequencies are read from the recorded excitation's own spectrum. The fades
+(``excitation.ramp_s``) and the first period (the loop's transient) are left out. Each
 response carries a coherence: the excitation's with the response's numerator, times the one with
 its denominator for a ratio of two measured signals.
 """
@@ -41,6 +42,10 @@ from scipy.signal import coherence, csd, welch  # type: ignore[import-untyped]
 RESPONSES = ('plant', 'S', 'T', 'L')
 #: coherence that a usable line needs
 COHERENCE_MIN = 0.9
+#: a multisine's line: power above this fraction of the strongest (between lines: round-off)
+LINE_POWER = 1e-12
+#: a chirp's band: power above this fraction of the strongest bin
+BAND_POWER = 1e-6
 
 
 @dataclass(frozen=True)
@@ -138,10 +143,11 @@ def estimate_responses(x: np.ndarray, u: np.ndarray, y: np.ndarray, rate_hz: flo
     sl = slice(len(x) - usable, None)
     f, sxx, cross, coh = _spectra(x[sl], {k: v[sl] for k, v in signals.items()}, rate_hz,
                                   period, periodic)
-    if periodic:
-        bins = np.round(excitation_lines_hz(excitation) * period / rate_hz).astype(int)
-    else:
-        bins = np.flatnonzero((f >= excitation.f_min_hz) & (f <= excitation.f_max_hz))
+    # the excited bins from the recorded excitation itself (the bag alone is enough, whatever
+    # parameter changes its receive times put in which order); whole periods leave nothing
+    # but round-off between a multisine's lines
+    bins = np.flatnonzero(sxx > (LINE_POWER if periodic else BAND_POWER) * np.max(sxx))
+    bins = bins[f[bins] > 0.0]
     freqs = f[bins]
     return freqs, _ratios(sxx[bins], {k: v[bins] for k, v in cross.items()},
                           {k: v[bins] for k, v in coh.items()}, on_reference)

@@ -201,6 +201,14 @@ def friction_of_run(run: RecordedRun, config: Optional[AxisConfig] = None) -> Fr
     analysis = analyze_run(run, nominal=False)
     config = config or run.config
     reverse = [s for s in analysis.steps if s.metrics.first_after_reversal]
+    friction = config.driver.plant.friction if config is not None else None
+    if friction is not None and reverse:
+        # steps long enough to see the curve, when there are such: nanometre ones only add
+        # noise to F_r
+        reach = IDENTIFIABLE_TRAVEL * friction.rolling_resistance_n / \
+            friction.initial_stiffness_n_per_m
+        long = [s for s in reverse if abs(s.size_m) >= reach]
+        reverse = long or reverse
     if not reverse:
         raise BagError(f'{run.path} holds no reverse steps ({len(analysis.steps)} step(s), none '
                        "reversing the direction): run the sequencer's reverse pattern to "

@@ -168,12 +168,14 @@ def _num(x: Any, scale: float, digits: int) -> str:
 
 
 def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: Dict[str, bytes],
-               compare: Optional[Analysis] = None) -> Path:
+               compare: Optional[Analysis] = None, extra: str = '') -> Path:
     """
     Write the self-contained HTML report; return its path.
 
     :param images: PNG images by figure stem (``run``, ``steps``, ``compare``, ``imc``,
         ``timing``), embedded as base64.
+    :param extra: further HTML sections (the frequency response and friction identification),
+        placed after the figures.
     """
     data = report_data(analysis, timing, compare)
     bag = data['bag']
@@ -215,6 +217,8 @@ def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: D
             data64 = base64.b64encode(images[stem]).decode('ascii')
             parts.append(f'<h2>{title}</h2><img alt="{stem}" '
                          f'src="data:image/png;base64,{data64}">')
+    if extra:
+        parts.append(extra)
     parts.append('<h2>Steps</h2>')
     rows = []
     for s in analysis.steps:

@@ -7,7 +7,7 @@ Usage::
             [--domain-id N] [--no-record]
             [--no-sequencer] [--log-dir DIR] [--grace S]
             [--campaign [--out runs] [--sizes 25e-9,50e-9] [--patterns updown,reverse]
-                        [--steps 4] [--dwell 1.0]]
+                        [--steps 4] [--dwell 1.0] [--no-identify]]
 
 Starts ``driver``, ``controller``, ``step_sequencer`` and ``recorder`` (not with ``--no-record``;
 it records to the file's ``recorder.output_dir``, ``runs`` by default)
@@ -66,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument('--steps', type=int, default=4,
                    help='steps per plan; updown: up, then as many down (default: 4)')
     c.add_argument('--dwell', type=float, default=1.0, help='dwell per step [s] (default: 1.0)')
+    c.add_argument('--no-identify', action='store_true',
+                   help='skip the identification phase (frequency response and friction)')
     return p
 
 

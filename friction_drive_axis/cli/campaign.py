@@ -7,7 +7,10 @@ campaign drives them through their services, as a user would with ``ros2 service
 ``reverse``, first with PID alone, then with PID + IMC (switched with the controller's
 ``~/set_imc``). Everything goes to ``<out>/<timestamp>/campaign.mcap``; then the bag is analyzed
 (the same code as ``analyze_bag``) into ``report.html``, the PNG figures and ``metrics.json``,
-and the terminal shows the delay the IMC removed per case.
+and the terminal shows the delay the IMC removed per case. Last, unless ``--no-identify``, a
+short identification phase (:mod:`~friction_drive_axis.cli.campaign_identification`): the
+plant's frequency response through ``~/excite`` and the friction from micrometre reverse steps;
+the report gains its frequency-response section and identification table.
 """
 
 from dataclasses import dataclass
@@ -27,6 +30,8 @@ from friction_drive_axis.analysis.recorded import load_run
 from friction_drive_axis.analysis.report import png_bytes, report_data, write_html
 from friction_drive_axis.analysis.steps import Analysis, analyze_run
 from friction_drive_axis.analysis.timing import loop_timing
+from friction_drive_axis.cli.campaign_identification import (identification_section,
+                                                           run_identification)
 from friction_drive_axis.cli.common import (dump_json, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK,
                                             fail, load_config)
 from friction_drive_axis.cli.launcher import bring_up, PROG
@@ -133,7 +138,7 @@ class CampaignJob:
     """
 
     def __init__(self, runs: Sequence[CampaignRun], namespace: str,
-                 say: Callable[[str], None]) -> None:
+                 say: Callable[[str], None], identify: bool = False) -> None:
         self.runs = list(runs)
         self.ns = namespace.rstrip('/')
         self.say = say
@@ -142,6 +147,11 @@ class CampaignJob:
         #: why the campaign ended early ('' when it completed)
         self.stopped = ''
         self._ticks: Optional[int] = None
+        self.identify = identify
+        #: plan ids of the identification phase (not part of the case table)
+        self.identification_plans: List[int] = []
+        self._controller: Dict[str, str] = {}
+        self._diagnostics: List[DiagnosticArray] = []
         self._progress_s = time.monotonic()
 
     def _name(self, node: str, service: str = '') -> str:
@@ -172,8 +182,11 @@ class CampaignJob:
         if stop.is_set():
             raise CampaignStopped('interrupted (Ctrl-C or SIGTERM)', EXIT_INTERRUPTED)
         driver = self._name(DRIVER_NODE)
+        controller = self._name(CONTROLLER_NODE)
         while diagnostics:
             for status in diagnostics.pop(0).status:
+                if status.name == controller:
+                    self._controller = {kv.key: kv.value for kv in status.values}
                 if status.name != driver:
                     continue
                 values = {kv.key: kv.value for kv in status.values}
@@ -189,7 +202,7 @@ class CampaignJob:
         events: List[DiagnosticArray] = []
         client.node.create_subscription(DiagnosticArray, self._name(STEP_EVENTS), events.append,
                                         STEP_EVENTS_QOS)
-        diagnostics: List[DiagnosticArray] = []
+        diagnostics = self._diagnostics
         client.node.create_subscription(DiagnosticArray, DIAGNOSTICS, diagnostics.append,
                                         DIAGNOSTICS_QOS)
         for node, service, srv in ((SEQUENCER_NODE, 'run', Trigger),
@@ -235,6 +248,16 @@ class CampaignJob:
                         done += 1
                         self.say(f'  {run.label} step {done}/{run.step_count}: '
                                  f'{events[seen - 1].status[0].message}')
+        if self.identify:  # last: its micrometre moves would disturb the nanometre steps
+            def wait_plan(plan_id: int, count: int) -> None:
+                def reported() -> int:
+                    return sum(parse_step_event({kv.key: kv.value for kv in e.status[0].values}
+                                                ).plan_id == plan_id for e in events)
+                while reported() < count:
+                    self._check_progress(stop, diagnostics)
+                    client.spin_until(lambda: False, 0.2)
+            self.identification_plans = run_identification(
+                self, client, stop, lambda: self._controller, wait_plan)
         # the last step's event comes right after its window: give the recorder time to write
         # the samples still queued for it before the bag is closed
         client.spin_until(lambda: False, DRAIN_S)
@@ -292,20 +315,30 @@ def format_cases(rows: Sequence[Dict[str, object]], overall: float) -> str:
 
 
 def write_report(run_dir: Path, plan_runs: Dict[int, CampaignRun],
-                 out: Optional[TextIO] = None) -> Dict[str, object]:
+                 out: Optional[TextIO] = None, identification: Sequence[int] = ()
+                 ) -> Dict[str, object]:
     """
     Analyze ``run_dir``'s bag; write report.html, the figures and metrics.json into it.
 
+    :param identification: plan ids of the identification phase: left out of the step
+        summaries; with them (or an excitation in the bag) the report gains its
+        frequency-response section and identification table.
     :returns: the metrics written to metrics.json.
     """
-    analysis = analyze_run(load_run(run_dir))
+    run = load_run(run_dir)
+    full = analyze_run(run)
+    analysis = Analysis(full.run, full.source,
+                        [s for s in full.steps if s.plan_id not in identification],
+                        full.segments, full.notes)
     timing = loop_timing(analysis.run)
     images = {stem: png_bytes(fig)
               for stem, fig in figures(analysis, timing, run_dir.name, None).items()}
     for stem, data in images.items():
         (run_dir / f'{stem}.png').write_bytes(data)
-    write_html(run_dir / 'report.html', analysis, timing, images)
+    extra = identification_section(run, run_dir, out)
+    write_html(run_dir / 'report.html', analysis, timing, images, extra=extra.get('html', ''))
     data = report_data(analysis, timing)
+    data.update({k: v for k, v in extra.items() if k != 'html'})
     rows = case_table(analysis, plan_runs)
     plans = {str(k): v.label for k, v in plan_runs.items()}
     data['campaign'] = {'cases': rows, 'plans': plans}
@@ -341,7 +374,7 @@ def run_campaign(args, out: TextIO = sys.stdout) -> int:
         out.write(f'[campaign] {line}\n')
         out.flush()
     say(f'{len(runs)} runs into {run_dir}')
-    job = CampaignJob(runs, args.namespace, say)
+    job = CampaignJob(runs, args.namespace, say, not getattr(args, 'no_identify', False))
     code = bring_up(args, job=job, out=out)
     if run_dir.is_dir():
         shutil.move(str(params), run_dir / 'params.yaml')
@@ -354,9 +387,10 @@ def run_campaign(args, out: TextIO = sys.stdout) -> int:
         return code if partial else EXIT_FAILURE
     say('analyzing the bag' + (' (what was recorded before the stop)' if partial else '') + ' ...')
     try:
-        write_report(run_dir, job.plan_ids, out)
+        write_report(run_dir, job.plan_ids, out, job.identification_plans)
     except (AxisError, OSError) as err:
         return fail(PROG, f'cannot analyze {run_dir}: {err}', code if partial else EXIT_FAILURE)
     say(f'report{" (partial)" if partial else ""}: {run_dir / "report.html"}, metrics: '
         f'{run_dir / "metrics.json"} ({time.monotonic() - started:.0f} s)')
     return code
+

@@ -36,9 +36,12 @@ from friction_drive_axis.core.config.controller import ControllerConfig, transpo
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.control.controller import AxisController
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
 
 #: samples kept while waiting for the driver's enable state
 DEFER_CAPACITY = 1000
+#: index of output_n in the controller_state values (applied_n follows it)
+_OUTPUT = CONTROLLER_STATE_FIELDS.index('output_n')
 
 Answer = Callable[[int, float, Sequence[float]], None]
 
@@ -236,8 +239,8 @@ class ControlLoop:
         self.last_stamp_ns = stamp_ns
         self.counters['samples'] += 1
         values = ctrl.state_values() if self.record_state else ()
-        if values and not enabled:
-            values = values[:-2] + (0.0, 0.0)  # output_n, applied_n: nothing commanded
+        if values and not enabled:  # output_n, applied_n: nothing commanded
+            values = values[:_OUTPUT] + (0.0, 0.0) + values[_OUTPUT + 2:]
         self._last_force, self._last_values = force, values
         self._answer(stamp_ns, force, values)
 
