@@ -20,6 +20,7 @@ from friction_drive_axis.bag.reader import BagReader
 from friction_drive_axis.cli.common import load_config
 from friction_drive_axis.core.config.recorder import RecorderConfig
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
+from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
 import pytest
 from simulated_bag import write_simulated_bag
 
@@ -67,6 +68,6 @@ def test_typescript_reader_sees_what_bag_reader_sees(tmp_path, compression):
     assert js['name'] == list(mine.name) and js['position'] == list(mine.position)
     assert js['header']['stamp'] == {'sec': 0, 'nanosec': 0}
     state = theirs['topics']['/axis/controller_state']['last']
-    assert len(state['name']) == len(state['position']) == 15
+    assert len(state['name']) == len(state['position']) == len(CONTROLLER_STATE_FIELDS)
     event = theirs['topics']['/axis/step_events']['last']['status'][0]
     assert {kv['key']: kv['value'] for kv in event['values']}['size_m'] == repr(-25e-9)

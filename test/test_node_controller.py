@@ -229,3 +229,29 @@ def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_gra
     assert abs(command[k] - command[k - 1]) < 1.0
     assert math.isclose(table[k, TARGET], final['y_m'][k], abs_tol=1e-15)
     assert np.ptp(final['y_m'][k:k + 200]) < 30e-9
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_excite_is_refused_while_a_step_runs_then_recorded_in_controller_state(ros_graph):
+    config = nh.axis_config({
+        'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
+        'driver.watchdog_timeout_s': 5.0, 'controller.excitation.duration_s': 0.5})
+    plan = make_plan(step_sizes('reverse', 25e-9, 2), 0.3, start_s=0.1)
+    run = nh.start_lockstep_run(ros_graph, config, plan, 'excite.yaml', ('controller_state',))
+    client, records = run.client, run.recorders['controller_state']
+    node = f'{nh.NS}/axis_controller'
+    assert client.spin_until(lambda: len(records) > 0, 60.0)
+    reply = nh.set_bool(client, f'{node}/excite', True)  # the plan's steps are still to come
+    assert not reply.success
+    assert 'refused: the reference is moving' in reply.message, reply.message
+    last_step_ns = plan.steps[-1].time_ns
+    quiet_ns = round(config.controller.excitation.quiet_s * 1e9)
+    assert client.spin_until(
+        lambda: (records.last_stamp_ns() or 0) > last_step_ns + quiet_ns + 50_000_000, 60.0)
+    reply = nh.set_bool(client, f'{node}/excite', True)
+    assert reply.success, reply.message
+    assert 'multisine' in reply.message
+    exc = CONTROLLER_STATE_FIELDS.index('excitation_n')
+    assert client.spin_until(
+        lambda: any(m.position[exc] != 0.0 for m in records.messages()[-50:]), 60.0)

@@ -108,7 +108,7 @@ def bode_figure(results: Sequence[FrfResult], title: str = '') -> Figure:
     grid = fig.add_gridspec(3, 2, height_ratios=(2.2, 1.6, 1.0))
     pm, pp, pc = (fig.add_subplot(grid[i, 0]) for i in range(3))
     lm, lp, lc = (fig.add_subplot(grid[i, 1]) for i in range(3))
-    for k, r in enumerate(results):
+    for r in results:
         label = (f'{r.injection} {r.signal} {r.motion_rms_m * 1e9:.0f} nm RMS '
                  f'({"IMC" if r.imc_engaged else "PID"})')
         f = r.freqs_hz
@@ -117,15 +117,19 @@ def bode_figure(results: Sequence[FrfResult], title: str = '') -> Figure:
             mag_ax.semilogx(f, resp.magnitude_db, '.', ms=5, label=f'measured: {label}')
             ph_ax.semilogx(f, np.degrees(np.angle(resp.values)), '.', ms=5)
             co_ax.semilogx(f, resp.coherence, '.-', ms=3, lw=0.6)
-        for key, style, text in (('sigma0', '-', 'model, linearised with sigma0'),
-                                 ('rigid', '--', 'model, rigid mass')):
-            p = r.model[f'plant_{key}']
-            lmod = r.model[f'L_{key}']
-            if k == 0:
-                pm.semilogx(f, 20 * np.log10(np.abs(p)), style, color='k', lw=1, label=text)
-                pp.semilogx(f, np.degrees(np.angle(p)), style, color='k', lw=1)
-                lm.semilogx(f, 20 * np.log10(np.abs(lmod)), style, color='k', lw=1, label=text)
-                lp.semilogx(f, np.degrees(np.angle(lmod)), style, color='k', lw=1)
+    # the model at every measured line (the same configuration for all excitations of a run)
+    same = [r for r in results if r.imc_engaged == results[0].imc_engaged
+            and r.injection == results[0].injection]
+    f = np.concatenate([r.freqs_hz for r in same])
+    order = np.argsort(f)
+    for key, style, text in (('sigma0', '-', 'model, linearised with sigma0'),
+                             ('rigid', '--', 'model, rigid mass')):
+        p = np.concatenate([r.model[f'plant_{key}'] for r in same])[order]
+        lmod = np.concatenate([r.model[f'L_{key}'] for r in same])[order]
+        pm.semilogx(f[order], 20 * np.log10(np.abs(p)), style, color='k', lw=1, label=text)
+        pp.semilogx(f[order], np.degrees(np.angle(p)), style, color='k', lw=1)
+        lm.semilogx(f[order], 20 * np.log10(np.abs(lmod)), style, color='k', lw=1, label=text)
+        lp.semilogx(f[order], np.degrees(np.angle(lmod)), style, color='k', lw=1)
     pm.set_ylabel('|P| [dB re 1 m/N]')
     pm.set_title('plant P = position / force')
     lm.set_title('open loop L (broken where the excitation enters)')

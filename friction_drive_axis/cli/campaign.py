@@ -31,7 +31,7 @@ from friction_drive_axis.analysis.report import png_bytes, report_data, write_ht
 from friction_drive_axis.analysis.steps import Analysis, analyze_run
 from friction_drive_axis.analysis.timing import loop_timing
 from friction_drive_axis.cli.campaign_identification import (identification_section,
-                                                           run_identification)
+                                                             run_identification)
 from friction_drive_axis.cli.common import (dump_json, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK,
                                             fail, load_config)
 from friction_drive_axis.cli.launcher import bring_up, PROG
@@ -393,4 +393,3 @@ def run_campaign(args, out: TextIO = sys.stdout) -> int:
     say(f'report{" (partial)" if partial else ""}: {run_dir / "report.html"}, metrics: '
         f'{run_dir / "metrics.json"} ({time.monotonic() - started:.0f} s)')
     return code
-

@@ -65,7 +65,8 @@ def run_identification(job: Any, client: Any, stop: Any, status: Callable[[], Di
         asked = time.monotonic()
         while True:  # refused until the enable reached the controller and the reference rests
             job._check_progress(stop, job._diagnostics)
-            reply = client.call_service(SetBool, f'{controller}/excite', SetBool.Request(data=True))
+            reply = client.call_service(SetBool, f'{controller}/excite',
+                                        SetBool.Request(data=True))
             if reply.success:
                 break
             waiting = any(w in reply.message for w in ('moving', 'running', 'output is off'))
@@ -101,6 +102,7 @@ def _stamp_s(values: Dict[str, str]) -> float:
     """Return the controller's last sample time from its diagnostics [s] (0: not known)."""
     text = values.get('last_stamp_ns', '')
     return int(text) / 1e9 if text.isdigit() else 0.0
+
 
 def identification_section(run: RecordedRun, run_dir: Path, out: Optional[TextIO]
                            ) -> Dict[str, object]:

@@ -37,11 +37,14 @@ from friction_drive_axis.core.control.autotune import (cutoff_candidates, design
 from friction_drive_axis.core.control.loop_model import force_input_loop, margins
 from friction_drive_axis.core.simulation.sweep import Sweep
 from friction_drive_axis.errors import AxisError
+import numpy as np
 import yaml
 
 PROG = 'tune'
 #: candidates whose Delta-t is within this fraction of the best count as equally fast
 DELAY_TIE = 0.10
+#: a measured response counts as small-signal below this RMS motion [m]
+SMALL_MOTION_M = 100e-9
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -99,9 +102,11 @@ def measured_axis(bag: str, config: Optional[AxisConfig]) -> Dict[str, Any]:
     except BagError as err:
         out['notes'].append(f'noise not measured: {err}')
     try:
-        frfs = [r for r in frf_of_run(run, config) if r.injection == 'force']
+        # the nanometre ones (the regime the small-signal loop describes), all bands
+        frfs = [r for r in frf_of_run(run, config)
+                if r.injection == 'force' and r.motion_rms_m < SMALL_MOTION_M]
         if frfs:
-            out['frf'] = frfs[0]
+            out['frf'] = frfs
     except BagError as err:
         out['notes'].append(f'no measured plant: {err}')
     return out
@@ -213,11 +218,14 @@ def main(argv: Optional[List[str]] = None) -> int:
                       not args.no_study, args.scheduler, args.workers)
     except (AxisError, OSError, ValueError) as err:
         return fail(PROG, str(err).rstrip('.') + '.')
-    frf = measured.get('frf')
-    if frf is not None:  # the new loop on the measured plant, at the measured lines
-        lm = force_input_loop(result['controller'], config.shared,
-                              frf.responses['plant'].values, frf.freqs_hz, frf.imc_engaged)
-        result['measured_plant_margins'] = margins(frf.freqs_hz, lm).as_dict()
+    frfs = measured.get('frf')
+    if frfs:  # the new loop on the measured plant, at the measured lines of every band
+        freqs = np.concatenate([r.freqs_hz for r in frfs])
+        plant = np.concatenate([r.responses['plant'].values for r in frfs])
+        order = np.argsort(freqs)
+        lm = force_input_loop(result['controller'], config.shared, plant[order], freqs[order],
+                              result['controller'].imc.enabled)
+        result['measured_plant_margins'] = margins(freqs[order], lm).as_dict()
     out = Path(args.out)
     out.write_text(f'# tune: {result["goal"]}\n'
                    + yaml.safe_dump(overlay_tree(result), sort_keys=False), encoding='utf-8')
@@ -230,8 +238,9 @@ def main(argv: Optional[List[str]] = None) -> int:
         print(format_result(result))
         if 'measured_plant_margins' in result:
             m = result['measured_plant_margins']
-            print(f"on the measured plant (the bag's excitation): crossover "
-                  f'{m["crossover_hz"]:.1f} Hz, phase margin {m["phase_margin_deg"]:.1f} deg')
+            print(f"the new loop on the measured plant (the bag's nanometre excitations, "
+                  f'{m["crossover_hz"]:.1f} Hz first crossover in their band): phase margin '
+                  f'{m["phase_margin_deg"]:.1f} deg')
         for note in measured['notes']:
             print(f'note: {note}')
         print(f'overlay: {out} (bringup --params AXIS.yaml --params {out})')
