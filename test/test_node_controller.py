@@ -253,5 +253,13 @@ def test_excite_is_refused_while_a_step_runs_then_recorded_in_controller_state(r
     assert reply.success, reply.message
     assert 'multisine' in reply.message
     exc = CONTROLLER_STATE_FIELDS.index('excitation_n')
-    assert client.spin_until(
-        lambda: any(m.position[exc] != 0.0 for m in records.messages()[-50:]), 60.0)
+    cursor = {'at': len(records), 'found': False}
+
+    def excited() -> bool:  # every record since the reply: it may have played out already
+        new = records.messages(cursor['at'])
+        cursor['at'] += len(new)
+        cursor['found'] = cursor['found'] or any(m.position[exc] != 0.0 for m in new)
+        return cursor['found']
+    assert client.spin_until(excited, 60.0), (
+        f'no excitation recorded; controller: {run.diagnostics.latest(node)}\n'
+        + ros_graph.output(run.controller)[-2000:] + ros_graph.output(run.driver)[-2000:])
