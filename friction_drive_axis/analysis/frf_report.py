@@ -5,7 +5,8 @@ The frequency responses and the friction identification of a bag, as data, text,
 :func:`format_frf` and :func:`format_friction` the terminal text; :func:`write_frf_csv` one row
 per line of each excitation; :func:`bode_figure` the Bode plot of the measured plant (with the
 model linearised with sigma0 and the rigid one drawn over it), the loop ``L`` and the coherence;
-:func:`frf_html` the report's section, which states how the response depends on the amplitude.
+:func:`frf_html` the report's section, which states how the response depends on the amplitude;
+:func:`identification_section` both parts of a bag for the HTML report and ``metrics.json``.
 """
 
 import base64
@@ -13,10 +14,13 @@ import csv
 import html
 import math
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence, TextIO
 
-from friction_drive_axis.analysis.frf import COHERENCE_MIN, FrfResult
-from friction_drive_axis.analysis.identify import FrictionEstimate
+from friction_drive_axis.analysis.frf import COHERENCE_MIN, frf_of_run, FrfResult
+from friction_drive_axis.analysis.identify import friction_of_run, FrictionEstimate
+from friction_drive_axis.analysis.recorded import RecordedRun
+from friction_drive_axis.analysis.report import png_bytes
+from friction_drive_axis.errors import BagError
 from friction_drive_axis.timebase import ns_to_s
 from matplotlib.figure import Figure
 import numpy as np
@@ -204,3 +208,42 @@ def format_friction(est: FrictionEstimate) -> str:
         lines.append('note: the steps are too short to determine F_r (they see the initial '
                      'slope sigma0 only); use micrometre reverse steps')
     return '\n'.join(lines)
+
+
+def identification_section(run: RecordedRun, image_dir: Optional[Path],
+                           out: Optional[TextIO]) -> Dict[str, object]:
+    """
+    Return the report's FRF and friction parts (``html``, ``frf``, ``friction``) of a bag.
+
+    Empty parts when the bag holds no excitation or no reverse steps.
+
+    :param image_dir: where ``frf.png`` goes (None: embedded only).
+    :param out: where the FRF and friction text goes (None: nowhere).
+    """
+    parts: Dict[str, object] = {}
+    html = ''
+    try:
+        results = frf_of_run(run)
+    except BagError:
+        results = []
+    if results:
+        image = png_bytes(bode_figure(results, Path(run.path).name))
+        if image_dir is not None:
+            image_dir.mkdir(parents=True, exist_ok=True)
+            (image_dir / 'frf.png').write_bytes(image)
+        html += frf_html(results, image)
+        parts['frf'] = frf_data(results)
+        if out is not None:
+            out.write(format_frf(results) + '\n')
+    try:
+        est = friction_of_run(run)
+    except BagError:
+        est = None
+    if est is not None:
+        text = format_friction(est)
+        html += '<h2>Friction identification</h2><pre>' + text + '</pre>'
+        parts['friction'] = friction_data(est)
+        if out is not None:
+            out.write(text + '\n')
+    parts['html'] = html
+    return parts

@@ -127,8 +127,11 @@ def main(argv: Optional[List[str]] = None) -> int:
                 out.mkdir(parents=True, exist_ok=True)
                 for stem, data in images.items():
                     (out / f'{stem}.png').write_bytes(data)
-        if args.html:
-            write_html(Path(args.html), analysis, timing, images, compare)
+        if args.html:  # with the FRF and friction sections when the bag holds them
+            from friction_drive_axis.analysis.frf_report import identification_section
+            extra = identification_section(analysis.run, Path(args.plots) if args.plots
+                                           else None, None)
+            write_html(Path(args.html), analysis, timing, images, compare, str(extra['html']))
         if args.csv:
             write_csv(analysis, Path(args.csv))
     except (AxisError, OSError) as err:

@@ -26,12 +26,12 @@ from typing import Callable, Dict, List, Optional, Sequence, TextIO, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis.analysis.figures import figures
+from friction_drive_axis.analysis.frf_report import identification_section
 from friction_drive_axis.analysis.recorded import load_run
 from friction_drive_axis.analysis.report import png_bytes, report_data, write_html
 from friction_drive_axis.analysis.steps import Analysis, analyze_run
 from friction_drive_axis.analysis.timing import loop_timing
-from friction_drive_axis.cli.campaign_identification import (identification_section,
-                                                             run_identification)
+from friction_drive_axis.cli.campaign_identification import run_identification
 from friction_drive_axis.cli.common import (dump_json, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK,
                                             fail, load_config)
 from friction_drive_axis.cli.launcher import bring_up, PROG

@@ -9,17 +9,10 @@ reverse steps for the Dahl sigma0 and F_r. About 8 s of sim time (under 15 s): t
 frequency-response section and identification table come from this part of the bag.
 """
 
-from pathlib import Path
 import re
 import time
-from typing import Any, Callable, Dict, List, Optional, TextIO, Tuple
+from typing import Any, Callable, Dict, List, Tuple
 
-from friction_drive_axis.analysis import frf_report
-from friction_drive_axis.analysis.frf import frf_of_run
-from friction_drive_axis.analysis.identify import friction_of_run
-from friction_drive_axis.analysis.recorded import RecordedRun
-from friction_drive_axis.analysis.report import png_bytes
-from friction_drive_axis.errors import BagError
 from friction_drive_axis.interface import CONTROLLER_NODE, SEQUENCER_NODE
 from std_srvs.srv import SetBool, Trigger
 
@@ -102,33 +95,3 @@ def _stamp_s(values: Dict[str, str]) -> float:
     """Return the controller's last sample time from its diagnostics [s] (0: not known)."""
     text = values.get('last_stamp_ns', '')
     return int(text) / 1e9 if text.isdigit() else 0.0
-
-
-def identification_section(run: RecordedRun, run_dir: Path, out: Optional[TextIO]
-                           ) -> Dict[str, object]:
-    """Return the report's FRF and friction parts (``html``, ``frf``, ``friction``) of a bag."""
-    parts: Dict[str, object] = {}
-    html = ''
-    try:
-        results = frf_of_run(run)
-    except BagError:
-        results = []
-    if results:
-        image = png_bytes(frf_report.bode_figure(results, run_dir.name))
-        (run_dir / 'frf.png').write_bytes(image)
-        html += frf_report.frf_html(results, image)
-        parts['frf'] = frf_report.frf_data(results)
-        if out is not None:
-            out.write(frf_report.format_frf(results) + '\n')
-    try:
-        est = friction_of_run(run)
-    except BagError:
-        est = None
-    if est is not None:
-        text = frf_report.format_friction(est)
-        html += '<h2>Friction identification</h2><pre>' + text + '</pre>'
-        parts['friction'] = frf_report.friction_data(est)
-        if out is not None:
-            out.write(text + '\n')
-    parts['html'] = html
-    return parts
