@@ -2,7 +2,8 @@
 The figures of a bag report (matplotlib ``Figure`` objects, no pyplot: no display needed).
 
 * :func:`run_figure`: measured position and set-point over the run, like the paper's figs. 14
-  and 15, with the encoder noise band (+-3 sigma around the set-point) shaded;
+  and 15, with the encoder noise band (+-3 sigma around the set-point) shaded and the periods
+  when the driver's output was off or faulted marked;
 * :func:`overlay_figure`: every step aligned at its step time, direction-normalised, per
   controller, with their mean;
 * :func:`compare_figure`: mean aligned response and Delta-t per controller (and per bag, with
@@ -17,9 +18,10 @@ Lengths in nm and times in ms or s, as people read them; every function returns 
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep
+from friction_drive_axis.analysis.steps import Analysis, AnalyzedStep, disabled_spans
+from friction_drive_axis.analysis.time_bases import Signals
 from friction_drive_axis.analysis.timing import RecordedTiming
-from friction_drive_axis.core.steps.metrics import centred_average
+from friction_drive_axis.core.steps.metrics import centred_average, timed
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 from matplotlib.figure import Figure
 import numpy as np
@@ -35,12 +37,12 @@ COLORS = {'pid': '#d62728', 'pid+imc': '#1f77b4', 'unknown': '#7f7f7f'}
 
 def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
              ) -> Tuple[np.ndarray, np.ndarray]:
-    """Reduce a long series to min/max pairs per bin, keeping its envelope visible."""
+    """Reduce a long series to min/max pairs per bin, keeping its envelope visible (to the end)."""
     n = len(t)
     if n <= max_points:
         return t, y
-    bins = max_points // 2
-    size = n // bins
+    size = -(-n // (max_points // 2))  # ceil: every sample lands in a bin
+    bins = n // size
     m = bins * size
     tb = t[:m].reshape(bins, size)
     yb = y[:m].reshape(bins, size)
@@ -50,6 +52,9 @@ def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS
     second = np.maximum(lo, hi)
     tt = np.column_stack((tb[rows, first], tb[rows, second])).ravel()
     yy = np.column_stack((yb[rows, first], yb[rows, second])).ravel()
+    if m < n:  # the last, shorter bin
+        tail = sorted((m + int(np.argmin(y[m:])), m + int(np.argmax(y[m:]))))
+        tt, yy = np.concatenate((tt, t[tail])), np.concatenate((yy, y[tail]))
     return tt, yy
 
 
@@ -70,6 +75,11 @@ def run_figure(analysis: Analysis, title: str = '') -> Figure:
     ax = fig.add_subplot()
     tt, yy = decimate(t, y * NM)
     ax.plot(tt, yy, lw=0.5, color='0.35', label='measured position', rasterized=True)
+    sig = Signals(run, begin, end)
+    if sig.x_true_m is not None:
+        tt, yy = decimate(ns_to_s(sig.stamp_ns - t0), sig.x_true_m * NM)
+        ax.plot(tt, yy, lw=0.6, color='tab:blue', label='true position (simulated axis)',
+                rasterized=True)
     sp = run.setpoints
     noise = run.config.shared.encoder.effective[0] if run.config else 0.0
     if len(sp):
@@ -88,10 +98,15 @@ def run_figure(analysis: Analysis, title: str = '') -> Figure:
                 ax.fill_between(edges, band - 3 * noise * NM, band + 3 * noise * NM,
                                 color='tab:orange', alpha=0.25, lw=0,
                                 label=f'encoder noise band (+-3 sigma = {3 * noise * NM:.1f} nm)')
+    segment = analysis.segments.index((begin, end)) if (begin, end) in analysis.segments else 0
     for s in analysis.steps:
-        if s.segment == analysis.segments.index((begin, end)):
+        if s.segment == segment:
             ax.axvline(ns_to_s(s.time_ns - t0), color=COLORS.get(s.controller, 'k'), lw=0.4,
                        alpha=0.5)
+    if len(stamp):
+        for k, (b, e) in enumerate(disabled_spans(run, sig)):
+            ax.axvspan(ns_to_s(b - t0), ns_to_s(e - t0), color='tab:red', alpha=0.15, lw=0,
+                       label='output off or faulted' if k == 0 else None)
     ax.set_xlabel('time [s]')
     ax.set_ylabel('position [nm]')
     ax.set_title(title or 'Position and set-point')
@@ -136,11 +151,13 @@ def overlay_figure(analysis: Analysis, title: str = '') -> Figure:
             ax.plot(t * MS, mean * sizes[0] * NM, lw=1.5, color='k', label='mean')
         for size in sizes:
             ax.axhline(size * NM, color='k', lw=0.8, ls='--')
-        t50 = [s.metrics.t50_s for s in steps if math.isfinite(s.metrics.t50_s)]
+        t50 = [s.metrics.t50_s for s in steps
+               if timed(s.metrics) and math.isfinite(s.metrics.t50_s)]
         if t50:
             ax.axvline(np.median(t50) * MS, color='k', lw=0.8, ls=':',
                        label=f'median t50 {np.median(t50) * MS:.1f} ms')
-        delays = [s.metrics.delay_s for s in steps if math.isfinite(s.metrics.delay_s)]
+        delays = [s.metrics.delay_s for s in steps
+                  if timed(s.metrics) and math.isfinite(s.metrics.delay_s)]
         if delays:
             ax.plot([], [], ' ', label=f'median delta-t {np.median(delays) * MS:.1f} ms')
         ax.set_title(f'{controller}: {len(steps)} steps aligned at the step time')
@@ -187,9 +204,11 @@ def compare_figure(groups: Sequence[Tuple[str, Analysis, List[AnalyzedStep]]],
         color = COLORS.get(steps[0].controller, None)
         ax.plot(t * MS, mean, lw=1.2, label=label, color=color)
         labels.append(label)
-        d = [s.metrics.delay_s for s in steps if math.isfinite(s.metrics.delay_s)]
+        d = [s.metrics.delay_s for s in steps
+             if timed(s.metrics) and math.isfinite(s.metrics.delay_s)]
         delays.append(np.median(d) * MS if d else math.nan)
-        v = [s.metrics.t50_s for s in steps if math.isfinite(s.metrics.t50_s)]
+        v = [s.metrics.t50_s for s in steps
+             if timed(s.metrics) and math.isfinite(s.metrics.t50_s)]
         t50s.append(np.median(v) * MS if v else math.nan)
     ax.axhline(1.0, color='k', lw=0.8, ls='--')
     ax.axhline(0.5, color='k', lw=0.5, ls=':')
