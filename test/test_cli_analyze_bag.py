@@ -191,7 +191,7 @@ def test_non_utf8_metadata_yaml_is_a_warning_not_a_traceback(bags, tmp_path, cap
     code, out, err = run(capsys, copy)
     assert code == 0 and 'Traceback' not in err, err
     assert 'metadata.yaml is not valid rosbag2 metadata' in err
-    assert 'pid+imc: 3 steps, median t50' in out
+    assert 'pid+imc: 3 steps; 3 significant, 3 accurate, 3 resolved; median' in out
 
 
 def test_figure_series_are_decimated_to_their_end():

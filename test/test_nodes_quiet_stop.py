@@ -64,3 +64,30 @@ def test_a_stop_during_start_up_is_quiet(ros_graph, tmp_path, ready, delay_s, si
         text = ros_graph.output(proc)
         assert code == 0, f'{name}: exit {code}\n{text[-2000:]}'
         assert 'Traceback' not in text and 'KeyboardInterrupt' not in text, f'{name}:\n{text}'
+
+
+# (rclpy's Executor.__del__ trips over the executor whose construction failed: its noise only)
+@pytest.mark.filterwarnings('ignore::pytest.PytestUnraisableExceptionWarning')
+def test_an_error_raised_because_a_stop_shut_the_context_down_is_a_quiet_stop():
+    # the sequencer keeps rclpy's own SIGINT handler, which shuts the context down at once: a
+    # Ctrl-C while its node or executors are being built made the next rclpy call raise
+    # "the given context is not valid", a traceback and exit 1 (seen in test_bringup)
+    import rclpy
+    from rclpy.executors import MultiThreadedExecutor
+    from friction_drive_axis.nodes.spin import run_node
+
+    def built_during_a_stop():
+        rclpy.shutdown()                 # what rclpy's SIGINT handler does
+        return MultiThreadedExecutor()   # raises: the context is not valid
+
+    rclpy.init(domain_id=0)
+    run_node(built_during_a_stop, lambda node: None)  # returns quietly
+    assert not rclpy.ok()
+
+    def broken():
+        raise ValueError('a real bug')
+
+    rclpy.init(domain_id=0)
+    with pytest.raises(ValueError, match='a real bug'):  # with the context up: not hidden
+        run_node(broken, lambda node: None)
+    assert not rclpy.ok()  # and the context is shut down all the same

@@ -72,7 +72,8 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None]) -> None:
     """
     Build a node after ``rclpy.init``, spin it, and always destroy it and shut the context down.
 
-    A KeyboardInterrupt or an external shutdown ends the spinning quietly.
+    A KeyboardInterrupt or an external shutdown ends the spinning quietly, and so does an error
+    raised because the context was shut down (a SIGINT while the node was being built).
 
     :param factory: builds the node.
     :param spin: spins it until it should stop, shutting its executors down before it returns.
@@ -83,6 +84,12 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None]) -> None:
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: B902 - re-raised unless it is a stop that came half-way
+        if rclpy.ok():
+            raise
+        # rclpy's own signal handler (the sequencer keeps it) shut the context down while the
+        # node or its executors were being built ("the given context is not valid"): a stop
+        # asked for during start-up, not a failure
     finally:
         if node is not None:
             node.destroy_node()

@@ -216,6 +216,14 @@ class CanopenBackend(AxisBackend):
         """Return the simulated drive's faults (None with a real drive)."""
         return self.drive.faults() if self.drive is not None else None
 
+    def _knows_truth(self) -> bool:
+        return self.drive is not None
+
+    def _truth(self) -> Tuple[float, float, float]:
+        # the simulated drive's plant, as the DBC backend reads its simulated module's
+        plant = self.drive.plant
+        return plant.position_m, plant.velocity_m_s, plant.friction_force_n
+
     # -- the tick ------------------------------------------------------------------------------
     def _write_command(self, force_n: float) -> float:
         code = self.dac.code(force_n) if self.enabled else 0

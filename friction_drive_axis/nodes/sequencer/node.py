@@ -352,6 +352,8 @@ def _spin_services(executor: MultiThreadedExecutor, node: Node, failed: List[boo
 
 def _spin(node: StepSequencerNode, failed: List[bool]) -> None:
     """Spin the services in a second thread and the companion node here; stop both after."""
+    if not node.context.ok():  # SIGINT while the node was built: an executor would not build
+        return
     services = MultiThreadedExecutor(num_threads=SERVICE_THREADS)
     services.add_node(node)
     thread = threading.Thread(target=_spin_services, args=(services, node, failed),
