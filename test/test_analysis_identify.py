@@ -19,7 +19,10 @@ def test_sigma0_and_f_r_30_percent_off_are_recovered_within_10_percent(
     f_r = DEFAULT.rolling_resistance_n * f_r_factor
     truth = with_overrides(AxisConfig(), {
         'driver.plant.friction.initial_stiffness_n_per_m': sigma0,
-        'driver.plant.friction.rolling_resistance_n': f_r})
+        'driver.plant.friction.rolling_resistance_n': f_r,
+        # a stiffer contact needs a shorter sub-step (the config's bound on the trapezoidal
+        # coupling's numerical damping: 229 us at sigma0 x 1.3)
+        'driver.plant.substep_max_s': 1.25e-4})
     # micrometre reverse steps reach into the saturation of the pre-rolling curve
     write_simulated_bag(tmp_path / 'bag', truth,
                         make_plan(step_sizes('reverse', 2e-6, 6), 0.3, start_s=0.2))

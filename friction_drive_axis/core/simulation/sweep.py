@@ -8,24 +8,22 @@ the step size, pattern, number of steps and dwell, and the controller). :func:`r
 function of the sweep and the case's values: it builds the case's configuration and plan,
 simulates it with :func:`~friction_drive_axis.core.simulation.study.run_case` (with the
 frictionless run for Delta-t) and returns its metrics, computed with the package's step metrics
-(:func:`~friction_drive_axis.core.steps.metrics.summarize`; the *true* position's jitter at rest is
-the steady-state standard deviation that :func:`~friction_drive_axis.core.steps.metrics.
-analyze_steps` gives on the simulated true position). So a case gives the same numbers bit for
-bit wherever it runs: in this process, in a process pool, or on a Dask worker.
+(:func:`~friction_drive_axis.core.steps.summary.summarize`; the *true* position's jitter at rest is
+the median of the steps' ``true_jitter_rms_m``, the package's one jitter-at-rest definition in
+:mod:`~friction_drive_axis.core.steps.rest`). So a case gives the same numbers bit for bit
+wherever it runs: in this process, in a process pool, or on a Dask worker.
 """
 
 from dataclasses import dataclass, field
 import itertools
-import math
 from typing import Any, Dict, List, Mapping, Sequence, Tuple
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.simulation.study import CONTROLLERS, run_case as run_plan
-from friction_drive_axis.core.steps.metrics import analyze_steps, summarize, windows_from_steps
 from friction_drive_axis.core.steps.plans import make_plan, PATTERNS, step_sizes
+from friction_drive_axis.core.steps.summary import summarize
 from friction_drive_axis.errors import ConfigurationError
-import numpy as np
 
 #: keys of a case that set the plan, not the configuration
 PLAN_KEYS = ('step_m', 'pattern', 'steps', 'dwell_s', 'controller')
@@ -126,16 +124,9 @@ def run_case(sweep: Sweep, case: Mapping[str, Any]) -> Dict[str, Any]:
     config, plan, controller = case_setup(sweep, case)
     result = run_plan(config, plan, controller)
     summary = summarize(result.metrics)
-    # the true position at rest, by the same steady-state definition as the measured one
-    windows = windows_from_steps([(s.time_s, s.size_m, s.target_m) for s in plan.steps],
-                                 plan.duration_s)
-    truth = analyze_steps(result.result.t_s, result.result.x_true_m, windows,
-                          config.sequencer.metrics, config.shared.encoder.effective[0])
-    jitter = [m.steady_state_std_m for m in truth if math.isfinite(m.steady_state_std_m)]
     out: Dict[str, Any] = dict(case)
     for name in METRICS:
-        out[name] = (float(np.median(jitter)) if jitter else math.nan) \
-            if name == 'true_jitter_m' else summary[name]
+        out[name] = summary['median_true_jitter_rms_m' if name == 'true_jitter_m' else name]
     return out
 
 
