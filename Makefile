@@ -46,6 +46,7 @@ $(PKG_STAMP): $(DEPS_STAMP) setup.py setup.cfg package.xml resource/friction_dri
 	$(PIP) install --no-deps --no-build-isolation --use-pep517 --editable .
 	$(BIN)/python -W 'ignore:setup.py install is deprecated' setup.py --quiet \
 		install_data --install-dir $(VENV) --force
+	touch $(VENV)/COLCON_IGNORE  # colcon run in the repository (README) skips .venv's package.xml
 	touch $@
 
 # The MCAP TypeScript reader Foxglove uses, for test_bag_foxglove_reader.py (from the lock file;

@@ -37,6 +37,11 @@ CONTROLLER_STATE = 'controller_state'
 ENABLED = 'enabled'
 #: diagnostic_msgs/DiagnosticArray from the sequencer, one per step; keys: STEP_EVENT_KEYS
 STEP_EVENTS = 'step_events'
+#: sensor_msgs/JointState from the sequencer, the numeric twin of each step event (same stamp,
+#: published with it): name = the event's numeric keys (STEP_RESULT_FIELDS: SI, as the metrics
+#: define them; booleans 1.0/0.0; NaN where a metric is undefined), position = their values;
+#: velocity and effort empty. Foxglove and PlotJuggler plot it by name.
+STEP_RESULTS = 'step_results'
 #: diagnostic_msgs/DiagnosticArray, absolute: every node's status at ~1 Hz
 DIAGNOSTICS = '/diagnostics'
 #: rosgraph_msgs/Clock from a lockstep driver: t_k of the tick just published (absolute)
@@ -64,6 +69,7 @@ TOPIC_TYPES = {
     CONTROLLER_STATE: 'sensor_msgs/msg/JointState',
     ENABLED: 'std_msgs/msg/Bool',
     STEP_EVENTS: 'diagnostic_msgs/msg/DiagnosticArray',
+    STEP_RESULTS: 'sensor_msgs/msg/JointState',
     DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
     CLOCK: 'rosgraph_msgs/msg/Clock',
     PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
@@ -73,7 +79,8 @@ TOPIC_TYPES = {
 #: what the recorder records by default (relative names resolve in its namespace; a topic
 #: without publisher, e.g. the true state of a real axis, is simply not recorded)
 RECORDED_TOPICS = (JOINT_STATES, JOINT_COMMAND, SETPOINT, CONTROLLER_STATE, ENABLED, STEP_EVENTS,
-                   DIAGNOSTICS, CLOCK, PARAMETER_EVENTS, SIM_TRUE_STATE_IN_NAMESPACE)
+                   STEP_RESULTS, DIAGNOSTICS, CLOCK, PARAMETER_EVENTS,
+                   SIM_TRUE_STATE_IN_NAMESPACE)
 
 # -- controller_state layout ----------------------------------------------------------------------
 #: names of the controller_state values, in order (SI units, the names carry them): the layout of

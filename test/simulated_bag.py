@@ -5,7 +5,8 @@ The same topics, types, stamps and layouts the nodes publish (``friction_drive_a
 ``joint_states`` and ``joint_command`` per tick, ``controller_state`` with the simulated internal
 signals (P, I, D and feed-forward terms are not kept by the simulation and are ``nan``),
 ``setpoint`` ahead of each step, ``/clock``, one ``step_events`` message per step with the
-metrics the sequencer computes (:func:`~friction_drive_axis.core.steps.report.step_event_values`),
+metrics the sequencer computes (:func:`~friction_drive_axis.core.steps.report.step_event_values`)
+and its numeric twin on ``step_results``,
 the simulated backend's ``axis_driver/sim/true_state`` (unless ``true_state=False``) and the
 configuration records. Receive times are the stamps plus a fixed latency.
 
@@ -32,7 +33,8 @@ from friction_drive_axis.core.simulation.closed_loop import simulate, Simulation
 from friction_drive_axis.core.simulation.study import with_controller
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepWindow
 from friction_drive_axis.core.steps.plans import StepPlan
-from friction_drive_axis.core.steps.report import step_event_values, StepReport
+from friction_drive_axis.core.steps.report import (step_event_values, STEP_RESULT_FIELDS,
+                                                   step_result_values, StepReport)
 from friction_drive_axis.core.steps.windows import lead_ns
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS as STATE_FIELDS
 from friction_drive_axis.nodes.messages import diagnostic_array
@@ -113,6 +115,7 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     setpoints = topic(interface.SETPOINT, latched)
     clock = topic(interface.CLOCK)
     step_events = topic(interface.STEP_EVENTS, latched) if events else None
+    step_results = topic(interface.STEP_RESULTS, latched) if events else None
     truth = topic(interface.SIM_TRUE_STATE_IN_NAMESPACE, ticked=True) if true_state else None
     joint = [cfg.shared.joint_name]
     signals = result.signals
@@ -150,11 +153,19 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
         while due and due[0][0][0] <= t:
             report = due.pop(0)[1]
             recording.write(step_events, _event(report, ns), log)
+            recording.write(step_results, _results(report), log)
     end_log = result.ticks * period + latency_ns
     for _, report in due:  # the last window closes after the last tick
         recording.write(step_events, _event(report, ns), end_log)
+        recording.write(step_results, _results(report), end_log)
     recording.close()
     return result
+
+
+def _results(report: StepReport) -> bytes:
+    """Return the serialized step_results record of a report, as the sequencer publishes it."""
+    return encode_joint_state(report.command_stamp_ns, STEP_RESULT_FIELDS,
+                              step_result_values(report))
 
 
 def _event(report: StepReport, ns: str) -> bytes:

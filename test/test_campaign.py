@@ -9,6 +9,7 @@ metrics.json must show the IMC removing at least 90 % of PID's median pre-rollin
 import json
 
 from friction_drive_axis.cli import processes
+from layout_refs import check_against_bag
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -32,6 +33,9 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
         assert (run / name).is_file() and (run / name).stat().st_size > 0, name
     metrics = json.loads((run / 'metrics.json').read_text())
     assert metrics['delay_removed_fraction'] >= 0.90
+    # the shipped Foxglove and PlotJuggler layouts plot what the demo's bag holds
+    counts = check_against_bag(run / 'campaign.mcap', namespace='/axis_demo')
+    assert counts['/axis_demo/step_results'] == len(metrics['steps'])
     summary = metrics['summary']
     assert summary['pid']['median_delay_s'] >= 0.100
     assert summary['pid+imc']['resolved_fraction'] == 1.0

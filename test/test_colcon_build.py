@@ -3,12 +3,12 @@
 import ast
 import os
 from pathlib import Path
+import re
 import shutil
 import subprocess
 import sys
 import textwrap
 
-from friction_drive_axis.cli.processes import find_executable
 import pytest
 
 PACKAGE = 'friction_drive_axis'
@@ -31,19 +31,71 @@ def declared_console_scripts() -> dict[str, str]:
     raise AssertionError('setup.py has no CONSOLE_SCRIPTS list')
 
 
+#: the marker before the README's command block for colcon inside the venv
+README_MARKER = '<!-- colcon-venv: run by test/test_colcon_build.py -->'
+
+
+def readme_colcon_lines() -> list[str]:
+    """Return the lines of the README's "colcon inside this repository's .venv" block."""
+    text = (SOURCE / 'README.md').read_text(encoding='utf-8')
+    assert README_MARKER in text, 'the README lost its colcon-venv block'
+    block = text.split(README_MARKER, 1)[1].lstrip()
+    assert block.startswith('```bash\n'), block[:40]
+    return block[len('```bash\n'):].split('```', 1)[0].strip().splitlines()
+
+
+def run_readme_lines(repository: Path, lines: list[str]) -> subprocess.CompletedProcess:
+    """
+    Run README lines with bash in a copy of the repository whose .venv is this suite's.
+
+    ``make venv`` is left out (it is what built the venv this suite runs in, and in a copy with
+    a borrowed .venv it could reinstall the copy into it); every other line runs as written.
+    """
+    script = ['set -eo pipefail']  # (not -u: colcon's setup.bash reads unset variables)
+    for line in lines:
+        script.append(line.replace('make venv && ', '', 1))
+    env = {k: v for k, v in os.environ.items() if not k.startswith(('COLCON', 'AMENT', 'VIRTUAL'))}
+    env.update(COLCON_HOME=str(repository / '.colcon_home'), PATH=os.defpath)
+    return subprocess.run(['bash', '-c', '\n'.join(script)], cwd=repository, env=env,
+                          stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, timeout=600)
+
+
 @pytest.fixture(scope='module')
-def colcon_install(tmp_path_factory) -> Path:
-    """Run `colcon build` on a copy of the source tree; return the package's install prefix."""
-    workspace = tmp_path_factory.mktemp('colcon_ws')
-    shutil.copytree(SOURCE, workspace / 'src' / PACKAGE,
-                    ignore=shutil.ignore_patterns(*IGNORED))
-    env = dict(os.environ, COLCON_HOME=str(workspace / 'colcon_home'))
-    result = subprocess.run(
-        [find_executable('colcon'), 'build', '--base-paths', 'src'], cwd=workspace, env=env,
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        timeout=600)
-    assert result.returncode == 0, result.stdout
-    return workspace / 'install' / PACKAGE
+def readme_repository(tmp_path_factory) -> Path:
+    """Return a copy of the source tree (a fresh clone, as the README starts from)."""
+    repository = tmp_path_factory.mktemp('colcon') / PACKAGE
+    shutil.copytree(SOURCE, repository, ignore=shutil.ignore_patterns(*IGNORED))
+    (repository / '.venv').symlink_to(Path(sys.prefix))
+    return repository
+
+
+@pytest.fixture(scope='module')
+def colcon_install(readme_repository) -> Path:
+    """Build with the README's lines (activate, colcon build, source, an installed script)."""
+    lines = [line for line in readme_colcon_lines() if not line.startswith('colcon test')]
+    assert any(line.startswith('colcon build --packages-select') for line in lines), lines
+    result = run_readme_lines(readme_repository, lines)
+    assert result.returncode == 0, result.stdout[-4000:]
+    assert 'pid+imc' in result.stdout, result.stdout[-4000:]  # the installed simulate ran
+    return readme_repository / 'install' / PACKAGE
+
+
+@pytest.mark.slow
+def test_the_readme_colcon_test_line_runs_the_tests_and_reports_them(readme_repository,
+                                                                     colcon_install):
+    [line] = [line for line in readme_colcon_lines() if line.startswith('colcon test')]
+    assert ' --packages-select friction_drive_axis ' in line
+    assert line.endswith('&& colcon test-result --all --verbose')
+    # one quick test selected (the suite runs on its own); the rest of the line as written
+    selected = line.replace('colcon test --packages-select friction_drive_axis',
+                            'colcon test --packages-select friction_drive_axis --pytest-args -k '
+                            'test_console_scripts_are_declared_as_module_function', 1)
+    lines = [line for line in readme_colcon_lines() if not line.startswith(('colcon', 'install/'))]
+    result = run_readme_lines(readme_repository, lines + [selected])
+    assert result.returncode == 0, result.stdout[-4000:]
+    assert re.search(r'Summary: 1 tests?, 0 errors, 0 failures, 0 skipped', result.stdout), \
+        result.stdout[-4000:]
 
 
 def test_console_scripts_are_declared_as_module_function():

@@ -8,6 +8,7 @@ from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, TRUE_FIELDS
 from friction_drive_axis.core.steps.report import (format_length, format_step_reply,
                                                    parse_step_event, step_event_values,
+                                                   STEP_RESULT_FIELDS, step_result_values,
                                                    windows_of)
 from friction_drive_axis.errors import CommandRejectedError
 from friction_drive_axis.interface import STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS
@@ -274,6 +275,25 @@ def test_step_event_round_trip(stepped_axis):
     with pytest.raises(ValueError, match='without'):
         parse_step_event({k: v for k, v in values if k != 'plan_id'})
     assert format_step_reply(parsed) == format_step_reply(report)
+
+
+def test_step_results_are_the_numbers_of_the_step_event(stepped_axis):
+    axis, _, _, _ = stepped_axis
+    for report in axis.reports:
+        event = dict(step_event_values(report))
+        values = step_result_values(report)
+        assert len(values) == len(STEP_RESULT_FIELDS) == len(set(STEP_RESULT_FIELDS))
+        for name, value in zip(STEP_RESULT_FIELDS, values):
+            text = event[name]  # every number of the record is a key of the event
+            expected = {'True': 1.0, 'False': 0.0}.get(text)
+            expected = float(text) if expected is None else expected
+            assert value == expected or (math.isnan(value) and math.isnan(expected)), name
+    # what a plot needs: the headline metrics by their SI names, no text and no stamps
+    for name in ('t90_s', 'delay_s', 'settling_time_s', 'steady_state_error_rms_m', 'resolved',
+                 'shift_m', 'size_m'):
+        assert name in STEP_RESULT_FIELDS
+    assert not [n for n in STEP_RESULT_FIELDS if n.endswith('_ns') or n.endswith('_note')]
+    assert 'controller' not in STEP_RESULT_FIELDS and 'kind' not in STEP_RESULT_FIELDS
 
 
 def test_sample_buffer_counts_gaps_and_duplicates_and_grows():

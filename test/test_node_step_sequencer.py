@@ -11,7 +11,8 @@ import re
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
                                                          with_overrides)
-from friction_drive_axis.core.steps.report import parse_step_event
+from friction_drive_axis.core.steps.report import (parse_step_event, STEP_RESULT_FIELDS,
+                                                   step_result_values)
 from friction_drive_axis.nodes.messages import diagnostic_values, stamp_to_ns
 from friction_drive_axis.nodes.qos import SETPOINT_QOS
 from friction_drive_axis.share import config_path
@@ -53,6 +54,7 @@ class Axis:
         client.node.create_subscription(JointState, f'{NS}/setpoint', self.setpoints.append,
                                         SETPOINT_QOS)
         self.events = client.subscribe(DiagnosticArray, f'{NS}/step_events', depth=100)
+        self.results = client.subscribe(JointState, f'{NS}/step_results', depth=100)
         self.diagnostics = client.subscribe(DiagnosticArray, '/diagnostics', depth=100)
         for service in ('run', 'step_forward', 'abort'):
             client.wait_for_service(Trigger, f'{SEQ}/{service}', timeout_s=30.0)
@@ -163,10 +165,12 @@ def test_run_of_a_reverse_plan_publishes_four_step_events(axis):
     results = axis.client.set_parameters(SEQ, {'pattern': 'reverse', 'steps': 4})
     assert all(r.successful for r in results), results
     axis.events.clear()
+    axis.results.clear()
     reply = axis.call('run')
     assert reply.success and reply.message.startswith('accepted: 4 steps (reverse, 25.0 nm'), \
         reply.message
     axis.client.wait_for_messages(axis.events, 4, timeout_s=40.0)
+    axis.client.wait_for_messages(axis.results, 4, timeout_s=10.0)
     reports = []
     for msg in axis.events:
         [status] = msg.status
@@ -176,6 +180,13 @@ def test_run_of_a_reverse_plan_publishes_four_step_events(axis):
         assert status.level == DiagnosticStatus.OK, status.message
         reports.append(report)
     assert [r.size_m for r in reports] == [25e-9, -25e-9, 25e-9, -25e-9]
+    # the numeric twin: one record per event, same stamp, the event's numbers by name
+    assert len(axis.results) == 4
+    for record, report in zip(axis.results, reports):
+        assert stamp_to_ns(record.header.stamp) == report.command_stamp_ns
+        assert list(record.name) == list(STEP_RESULT_FIELDS)
+        assert not record.velocity and not record.effort
+        assert np.array_equal(record.position, step_result_values(report), equal_nan=True)
     assert [r.direction for r in reports] == [1, -1, 1, -1]
     assert len({r.plan_id for r in reports}) == 1 and {r.kind for r in reports} == {'run'}
     assert [r.step_id for r in reports] == list(range(reports[0].step_id,

@@ -13,6 +13,7 @@ the post-set callback as a new, validated configuration; the node applies it at 
 boundary.
 """
 
+import re
 from typing import Any, Callable, Dict, List, Optional, Tuple, Type
 
 from friction_drive_axis.core.config.params_file import SHARED_PARAMETER_NAMES
@@ -32,6 +33,8 @@ _TYPES = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_IN
 _ARRAYS = {tuple: Parameter.Type.DOUBLE_ARRAY, StrTuple: Parameter.Type.STRING_ARRAY}
 
 Check = Callable[[SharedConfig, Section], None]
+#: a decimal number as text (what a user meant as a float)
+_NUMBER = re.compile(r'^(?P<mantissa>[+-]?(\d+\.?\d*|\.\d+))([eE](?P<exponent>[+-]?\d+))?$')
 
 
 def descriptor(leaf: LeafInfo) -> ParameterDescriptor:
@@ -78,6 +81,10 @@ class NodeConfig:
                 default = _ARRAYS[leaf.value_type]
             node.declare_parameter(leaf.name, default, descriptor(leaf))
         self.shared, self.section = self._build({})
+        self._float_leaves = {leaf.name for leaf in self._shared_leaves + self._own_leaves
+                              if leaf.value_type is float}
+        self._mistyped: Dict[str, str] = {}
+        node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
 
@@ -103,7 +110,25 @@ class NodeConfig:
             self._check(shared, own)
         return shared, own
 
+    def _pre_set(self, params: List[Parameter]) -> List[Parameter]:
+        # rclpy refuses a value of another type than declared before any callback can say
+        # more ("Wrong parameter type"): a float parameter given an integer (`1`) or a string
+        # that YAML 1.1 does not read as a float (`2.0e5`) passes here as its float, noted,
+        # and the on-set callback refuses it saying what to write
+        self._mistyped = {}  # per call (another callback may have refused the previous one)
+        out = []
+        for p in params:
+            hint = float_hint(p) if p.name in self._float_leaves else None
+            if hint is not None:
+                self._mistyped[p.name] = hint
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            out.append(p)
+        return out
+
     def _on_set(self, params: List[Parameter]) -> SetParametersResult:
+        mistyped = [self._mistyped.pop(p.name) for p in params if p.name in self._mistyped]
+        if mistyped:
+            return SetParametersResult(successful=False, reason='; '.join(mistyped))
         changes = {p.name: p.value for p in params if p.name in self._names}
         if not changes:
             return SetParametersResult(successful=True)
@@ -128,6 +153,32 @@ class NodeConfig:
         """Return every owned parameter's current value (for records and diagnostics)."""
         return {leaf.name: self._current(leaf)
                 for leaf in self._shared_leaves + self._own_leaves}
+
+
+def float_hint(param: Parameter) -> Optional[str]:
+    """
+    Return what to write for a floating-point parameter given as another type, or None.
+
+    ``ros2 param set`` reads its value with YAML 1.1: ``1`` is an integer, ``2.0e5`` a string
+    (a float exponent needs its sign there: ``2.0e+5``).
+    """
+    value = param.value
+    if param.type_ == Parameter.Type.INTEGER:
+        return (f'{param.name} is a floating-point parameter: write {value}.0 (YAML reads '
+                f'{value} as an integer)')
+    if param.type_ == Parameter.Type.STRING:
+        m = _NUMBER.match(value.strip())
+        if m is None:
+            return None
+        mantissa = m['mantissa'] if '.' in m['mantissa'] else m['mantissa'] + '.0'
+        exponent = m['exponent'] or ''
+        if exponent and exponent[0] not in '+-':
+            exponent = '+' + exponent
+        fixed = mantissa + (f'e{exponent}' if exponent else '')
+        why = ': an exponent needs a decimal point and its sign' if exponent else ''
+        return (f'{param.name} is a floating-point parameter: write {fixed} (YAML reads '
+                f'{value} as a string{why})')
+    return None
 
 
 def refuse_shared_changes(params: List[Parameter]) -> SetParametersResult:

@@ -1,5 +1,5 @@
 """
-Step reports: one finished step as data, as step_events key/values, and as a line for people.
+Step reports: one finished step as data, event key/values, numeric record and line for people.
 
 A :class:`StepReport` is what the step sequencer publishes once per step on ``step_events``
 (diagnostic_msgs/DiagnosticArray, one DiagnosticStatus): :func:`step_event_values` writes it,
@@ -99,6 +99,28 @@ def step_event_values(report: StepReport) -> List[Tuple[str, str]]:
         if f.name not in own and f.name not in TRUE_FIELDS:
             out.append((f.name, _text(getattr(report.metrics, f.name))))
     return out
+
+
+#: the numeric keys of a step event that are not stamps (the header carries the command stamp),
+#: in event order: the names of a ``step_results`` record (see :func:`step_result_values`)
+_OWN_NUMERIC = ('step_id', 'plan_id', 'size_m', 'direction', 'target_m', 'samples',
+                'missing_samples', 'timed_out', 'aborted')
+STEP_RESULT_FIELDS = _OWN_NUMERIC + tuple(
+    f.name for f in fields(StepMetrics)
+    if f.name not in _OWN_NUMERIC and f.name not in TRUE_FIELDS
+    and _METRIC_TYPES[f.name] in (int, float, bool))
+
+
+def step_result_values(report: StepReport) -> List[float]:
+    """
+    Return the values of a step's numeric record, in :data:`STEP_RESULT_FIELDS` order.
+
+    The same numbers as :func:`step_event_values` (SI, as the metrics define them; booleans
+    1.0/0.0; NaN where a metric is undefined), as floats a plotting tool reads by name; the text
+    keys (controller, kind, notes) and the stamps stay in the event only.
+    """
+    return [float(getattr(report if name in _OWN_NUMERIC else report.metrics, name))
+            for name in STEP_RESULT_FIELDS]
 
 
 def _parse(key: str, tp: type, text: str) -> object:

@@ -7,8 +7,9 @@ Thin glue around the ROS-free
 * publishes ``setpoint`` (position = target [m], stamp = the time it takes effect, on a servo
   tick of the driver's time base; reliable, keep-all, transient-local; each one ``lead_s`` ahead
   of that time), ``step_events`` (one DiagnosticArray per step, stamped with the step time,
-  key/values: STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS and every StepMetrics field) and
-  ``/diagnostics`` at 1 Hz;
+  key/values: STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS and every StepMetrics field), its
+  numeric twin ``step_results`` (a JointState with the same stamp, names = STEP_RESULT_FIELDS:
+  what Foxglove and PlotJuggler plot) and ``/diagnostics`` at 1 Hz;
 * subscribes ``joint_states`` (every sample: the metrics need the whole step window; received
   and missing samples are counted), ``enabled`` (the driver's output state: requests are
   refused while it is off, a job is aborted when it goes off) and ``/parameter_events`` (the
@@ -37,10 +38,12 @@ from friction_drive_axis import cdr
 from friction_drive_axis.core.config.sequencer import SequencerConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.steps.report import (format_step_reply, in_position_text,
-                                                   step_event_values, StepReport)
+                                                   step_event_values, STEP_RESULT_FIELDS,
+                                                   step_result_values, StepReport)
 from friction_drive_axis.errors import AxisError, CommandRejectedError
 from friction_drive_axis.interface import (CONTROLLER_NODE, DIAGNOSTICS, ENABLED, JOINT_STATES,
-                                           PARAMETER_EVENTS, SEQUENCER_NODE, SETPOINT, STEP_EVENTS)
+                                           PARAMETER_EVENTS, SEQUENCER_NODE, SETPOINT, STEP_EVENTS,
+                                           STEP_RESULTS)
 from friction_drive_axis.nodes import messages, stop_flag
 from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DEEP_READER_QOS, DIAGNOSTICS_QOS, ENABLED_QOS,
@@ -111,6 +114,8 @@ class StepSequencerNode(Node):
         # publishers
         self._setpoint_pub = self.create_publisher(JointState, SETPOINT, SETPOINT_QOS)
         self._events_pub = self.create_publisher(DiagnosticArray, STEP_EVENTS, STEP_EVENTS_QOS)
+        self._results_pub = self.create_publisher(JointState, STEP_RESULTS, STEP_EVENTS_QOS)
+        self._results_codec = cdr.JointStateEncoder(STEP_RESULT_FIELDS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         # subscriptions: joint_states on the companion node (see the module docstring)
         self.feed = Node(f'_{self.get_name()}_feed', namespace=self.get_namespace(),
@@ -184,6 +189,8 @@ class StepSequencerNode(Node):
         self._events_pub.publish(messages.diagnostic_array(
             report.command_stamp_ns, STEP_EVENT_NAME, self.get_fully_qualified_name(),
             'ok' if report.ok else 'warn', line, step_event_values(report)))
+        self._results_pub.publish(self._results_codec.encode(report.command_stamp_ns,
+                                                             step_result_values(report)))
         self.get_logger().info(f'step {report.step_id} (plan {report.plan_id}, '
                                f'{report.kind} {report.metrics.index + 1}): {line}')
 
