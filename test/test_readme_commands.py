@@ -105,7 +105,7 @@ def in_range(descriptor, value) -> Optional[bool]:
 
 @pytest.fixture(scope='module')
 def axis(tmp_path_factory):
-    """Run the four nodes on the simulated axis (lockstep); yield a client of them."""
+    """Run the four nodes in lockstep on the simulated plant; yield a client of them."""
     work = tmp_path_factory.mktemp('readme')
     config = nh.axis_config({'recorder.output_dir': str(work / 'runs')})
     params = nh.write_config(config, work / 'axis.yaml')
