@@ -7,6 +7,7 @@ ROS graph); the second runs the ``driver`` executable and calls its services as
 """
 
 import math
+import re
 
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
@@ -253,7 +254,7 @@ def test_estop_latches_and_set_zero_is_refused_while_enabled():
 def test_driver_services_refuse_cleanly_and_latch_faults(ros_graph):
     config = nh.axis_config({'shared.clock_mode': 'realtime', 'driver.start_enabled': False})
     params = nh.write_config(config, ros_graph.work_dir / 'driver.yaml')
-    ros_graph.spawn('driver', params, namespace=nh.NS)
+    driver = ros_graph.spawn('driver', params, namespace=nh.NS)
     client = ros_graph.client()
     enabled = nh.subscribe_enabled(client)  # a late joiner: gets the latched state
     node = f'{nh.NS}/axis_driver'
@@ -270,6 +271,10 @@ def test_driver_services_refuse_cleanly_and_latch_faults(ros_graph):
     reply = nh.set_bool(client, f'{node}/enable', True)
     assert not reply.success and 'fault latched (estop)' in reply.message
     assert not enabled[-1]
+    # a fault is logged as an error (a plain disable as info)
+    assert client.spin_until(lambda: re.search(r'\[ERROR\].*output disabled \(fault: estop\)',
+                                               ros_graph.output(driver)), 5.0), \
+        ros_graph.output(driver)[-2000:]
     reply = nh.trigger(client, f'{node}/reset_fault')
     assert reply.success and 'estop' in reply.message
     assert nh.set_bool(client, f'{node}/enable', True).success

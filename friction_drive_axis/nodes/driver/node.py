@@ -150,9 +150,10 @@ class AxisDriverNode(ClosingNode):
     def _publish_enabled(self, enabled: bool) -> None:
         self._enabled_pub.publish(Bool(data=enabled))
         fault = self.backend.fault
-        self.get_logger().info('output enabled' if enabled else
-                               f'output disabled (fault: {fault})' if fault else
-                               'output disabled')
+        if fault:  # a fault (watchdog, estop, limit, device) is an error a user must see
+            self.get_logger().error(f'output disabled (fault: {fault})')
+        else:
+            self.get_logger().info('output enabled' if enabled else 'output disabled')
 
     def _update_timers(self) -> None:
         """Run the servo timer exactly when the loop needs it."""
