@@ -95,6 +95,13 @@ def test_compare_pid_against_pid_imc(bags, tmp_path, capsys):
     assert (tmp_path / 'compare.png').read_bytes().startswith(PNG)
     code, out, _ = run(capsys, bags / 'pid', '--compare', bags / 'imc')
     assert 'both bags: PID + IMC removes' in out and 'true jitter at rest' in out
+    assert 'pid: 3 steps;' in out and 'pid+imc: 3 steps;' in out  # each bag's summary
+    html = tmp_path / 'report.html'
+    code, _, err = run(capsys, bags / 'pid', '--compare', bags / 'imc', '--html', html)
+    assert code == 0, err
+    text = html.read_text(encoding='utf-8')
+    # a summary table per bag and one for both, not a sentence
+    assert text.count('median true jitter at rest [nm] (n)') == 3 and 'Compared with' in text
 
 
 def test_truncated_bag_is_read_with_a_warning(bags, tmp_path, capsys):

@@ -199,7 +199,7 @@ def compare_figure(groups: Sequence[Tuple[str, Analysis, List[AnalyzedStep]]],
         if not steps or analysis.run.config is None:
             continue
         period = analysis.run.config.shared.period_ns
-        span = min(_span(steps), 300_000_000)
+        span = _span(steps)  # the whole step window: PID's delayed steps end late
         t, mean = _mean_response(analysis, steps, span, period)
         color = COLORS.get(steps[0].controller, None)
         ax.plot(t * MS, mean, lw=1.2, label=label, color=color)
@@ -215,11 +215,15 @@ def compare_figure(groups: Sequence[Tuple[str, Analysis, List[AnalyzedStep]]],
     ax.set_xlabel('time since the step [ms]')
     ax.set_ylabel('displacement / step size')
     ax.set_title('mean aligned response')
+    ax.set_xscale('symlog', linthresh=50.0)  # the first 50 ms linear, then the slow tail
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     x = np.arange(len(labels))
-    bx.bar(x - 0.2, t50s, 0.4, label='median t50')
-    bx.bar(x + 0.2, delays, 0.4, label='median delta-t (vs frictionless)')
+    for offset, values, label in ((-0.2, t50s, 'median t50'),
+                                  (0.2, delays, 'median delta-t (vs frictionless)')):
+        bars = bx.bar(x + offset, values, 0.4, label=label)
+        bx.bar_label(bars, labels=[f'{v:.1f}' if math.isfinite(v) else 'n/a' for v in values],
+                     fontsize=8, padding=2)
     bx.set_xticks(x, labels, fontsize=8)
     bx.set_ylabel('[ms]')
     bx.set_title('delay')
@@ -230,63 +234,104 @@ def compare_figure(groups: Sequence[Tuple[str, Analysis, List[AnalyzedStep]]],
     return fig
 
 
+#: what the IMC's controller_state fields are, for people (and the panel they go in)
+IMC_FORCES = {'imc_estimate_n': 'disturbance estimate', 'imc_compensation_n':
+              'IMC compensation (added to the PID output)', 'output_n': 'force command'}
+IMC_ACCELERATIONS = {'imc_a_meas_m_s2': 'measured (encoder, twice differentiated, filtered)',
+                     'imc_a_pred_m_s2': 'predicted by the model for the command',
+                     'imc_error_filtered_m_s2': 'difference, filtered'}
+
+
+def _imc_spans(analysis: Analysis, t0_ns: int) -> List[Tuple[float, float]]:
+    """Return the times [s from t0] the IMC was on: its steps' windows, merged."""
+    spans: List[Tuple[float, float]] = []
+    for s in sorted(analysis.steps, key=lambda s: s.time_ns):
+        if 'imc' not in s.controller:
+            continue
+        begin, end = ns_to_s(s.time_ns - t0_ns), ns_to_s(s.window_end_ns - t0_ns)
+        if spans and begin <= spans[-1][1] + 1e-9:
+            spans[-1] = (spans[-1][0], max(end, spans[-1][1]))
+        else:
+            spans.append((begin, end))
+    return spans
+
+
 def imc_figure(analysis: Analysis) -> Optional[Figure]:
-    """Plot the IMC's disturbance estimate and accelerations (None without the record)."""
+    """Plot the IMC's disturbance estimate, compensation and accelerations (None: no record)."""
     cs = analysis.run.controller_state
-    wanted = ('imc_estimate_n', 'imc_compensation_n', 'output_n')
-    if len(cs) == 0 or not any(n in cs.names for n in wanted):
+    if len(cs) == 0 or not any(n in cs.names for n in IMC_FORCES):
         return None
     t = ns_to_s(cs.stamp_ns - cs.stamp_ns[0])
+    spans = _imc_spans(analysis, int(cs.stamp_ns[0]))
     fig = Figure(figsize=(11, 6), constrained_layout=True)
     ax = fig.add_subplot(2, 1, 1)
+    bx = fig.add_subplot(2, 1, 2, sharex=ax)
     period = analysis.run.config.shared.dt_s if analysis.run.config else 5e-4
     smooth = max(1, round(SMOOTH_S / period))
-    for name in wanted:
-        if name in cs.names:
+    for axis, fields in ((ax, IMC_FORCES), (bx, IMC_ACCELERATIONS)):
+        for name, label in fields.items():
+            if name not in cs.names:
+                continue
             values = cs.column(name)
-            tt, yy = decimate(t, values)
-            line, = ax.plot(tt, yy, lw=0.4, alpha=0.35, rasterized=True)
+            tt, yy = decimate(t, values)  # the raw samples, faint: the noise is the encoder's
+            line, = axis.plot(tt, yy, lw=0.3, alpha=0.15, rasterized=True)
             tt, yy = decimate(t, centred_average(values, smooth))
-            ax.plot(tt, yy, lw=1.2, color=line.get_color(),
-                    label=f'{name} ({SMOOTH_S * MS:g} ms mean)', rasterized=True)
+            axis.plot(tt, yy, lw=1.2, color=line.get_color(),
+                      label=f'{label} ({SMOOTH_S * MS:g} ms mean)', rasterized=True)
+        for k, (begin, end) in enumerate(spans):
+            axis.axvspan(begin, end, color='tab:green', alpha=0.07,
+                         label='IMC on (its steps)' if k == 0 else None)
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=8, loc='upper right')
     ax.set_ylabel('force [N]')
-    ax.set_title('IMC: disturbance estimate and compensation')
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    bx = fig.add_subplot(2, 1, 2, sharex=ax)
-    for name in ('imc_a_meas_m_s2', 'imc_a_pred_m_s2', 'imc_error_filtered_m_s2'):
-        if name in cs.names:
-            tt, yy = decimate(t, cs.column(name))
-            bx.plot(tt, yy, lw=0.6, label=name, rasterized=True)
+    ax.set_title('IMC: disturbance estimate and compensation (shaded: IMC on)')
     bx.set_xlabel('time [s]')
     bx.set_ylabel('acceleration [m/s^2]')
-    bx.grid(alpha=0.3)
-    bx.legend(fontsize=8)
     return fig
 
 
-def timing_figure(timing: RecordedTiming, period_s: Optional[float]) -> Figure:
-    """Histograms of the servo period (stamps and receive times) and the command latency."""
+def timing_figure(timing: RecordedTiming, period_s: Optional[float],
+                  lockstep: bool = False) -> Figure:
+    """
+    Histograms of the servo period and, in real time, of the command latency.
+
+    In lockstep the loop runs on simulated time: its period is exact by construction and what
+    the recorder's wall-clock receive times measure is the host's speed, so the right panel
+    shows the real-time factor (simulated seconds per wall second) instead of a latency.
+    """
     fig = Figure(figsize=(11, 3.8), constrained_layout=True)
     ax, bx = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
-    for values, label in ((timing.period_stamp_s, 'joint_states stamps'),
-                          (timing.period_received_s, 'received at the recorder')):
+    stamps = 'joint_states stamps' + (' (sim time)' if lockstep else '')
+    series = [(timing.period_stamp_s, stamps)]
+    if not lockstep:
+        series.append((timing.period_received_s, 'received at the recorder'))
+    for values, label in series:
         if len(values):
             ax.hist(values * MS, bins=120, histtype='step', log=True, label=label)
     if period_s:
         ax.axvline(period_s * MS, color='k', lw=0.8, ls='--', label=f'{period_s * MS:g} ms')
     ax.set_xlabel('period [ms]')
     ax.set_ylabel('samples')
-    ax.set_title('servo period')
+    ax.set_title('servo period' + (' (lockstep: simulated time)' if lockstep else ''))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    if len(timing.latency_s):
+    if lockstep:
+        factor = timing.realtime_factor
+        if len(factor):
+            bx.hist(factor, bins=60, color='tab:green')
+            bx.set_title(f'lockstep speed: median {np.median(factor):.2f} x real time (the '
+                         'host, not the loop)', fontsize=9)
+        else:
+            bx.set_title('lockstep speed: too few samples')
+        bx.set_xlabel('simulated s per wall s (blocks of 1000 samples, at the recorder)')
+    elif len(timing.latency_s):
         bx.hist(timing.latency_s * MS, bins=120, log=True, color='tab:green')
         p50, p99 = np.percentile(timing.latency_s, [50, 99])
         bx.set_title(f'command latency (p50 {p50 * MS:.3f} ms, p99 {p99 * MS:.3f} ms)')
+        bx.set_xlabel('joint_command received - joint_states received [ms] (< 0: the '
+                      'recorder got the command first)')
     else:
         bx.set_title('command latency: no joint_command in the bag')
-    bx.set_xlabel('joint_command received - joint_states received [ms]')
     bx.grid(alpha=0.3)
     return fig
 
@@ -306,6 +351,8 @@ def figures(analysis: Analysis, timing: RecordedTiming, title: str = '',
     imc = imc_figure(analysis)
     if imc is not None:
         out['imc'] = imc
-    period = analysis.run.config.shared.dt_s if analysis.run.config else None
-    out['timing'] = timing_figure(timing, period)
+    config = analysis.run.config
+    period = config.shared.dt_s if config else None
+    lockstep = config is not None and config.shared.clock_mode == 'lockstep'
+    out['timing'] = timing_figure(timing, period, lockstep)
     return out

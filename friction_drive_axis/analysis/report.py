@@ -263,6 +263,28 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], left: int = 1) 
     return '\n'.join(out) + '</table>'
 
 
+def _summary_table(summaries: Dict[str, Dict[str, float]]) -> str:
+    """Return the HTML table of per-controller summaries (the medians with their counts)."""
+    def med(s: Dict[str, float], key: str, scale: float, digits: int) -> str:
+        return f'{_num(s["median_" + key], scale, digits)} ({s["n_" + key]:.0f})'
+    rows = []
+    for controller, s in summaries.items():
+        rows.append([controller, int(s['steps']), int(s['aborted']), int(s['faulted']),
+                     f'{s["significant"]:.0f} / {s["accurate"]:.0f} / {s["resolved"]:.0f}',
+                     med(s, 't50_s', 1e3, 1), med(s, 'delay_s', 1e3, 1),
+                     med(s, 'true_delay_s', 1e3, 1), med(s, 'settling_time_s', 1e3, 1),
+                     int(s['unsettled']), med(s, 'true_settling_time_s', 1e3, 1),
+                     int(s['true_unsettled']), med(s, 'in_position_s', 1e3, 1),
+                     med(s, 'steady_state_error_rms_m', 1e9, 2),
+                     med(s, 'true_jitter_rms_m', 1e9, 2)])
+    return _table(['controller', 'steps', 'aborted', 'faulted',
+                   'significant / accurate / resolved', 'median t50 [ms] (n)',
+                   'median delta-t [ms] (n)', 'median true delta-t [ms] (n)',
+                   'median settling [ms] (n)', 'unsettled', 'median true settling [ms] (n)',
+                   'true unsettled', 'median in position [ms] (n)', 'median ss RMS [nm] (n)',
+                   'median true jitter at rest [nm] (n)'], rows)
+
+
 def _num(x: Any, scale: float, digits: int) -> str:
     if not isinstance(x, float) or not math.isfinite(x):
         return '-'
@@ -295,26 +317,7 @@ def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: D
     for text in bag['warnings'] + bag['notes']:
         parts.append(f'<p class="warn">{html.escape(text)}</p>')
     parts.append('<h2>Summary</h2>')
-    rows = []
-
-    def med(s: Dict[str, float], key: str, scale: float, digits: int) -> str:
-        return f'{_num(s["median_" + key], scale, digits)} ({s["n_" + key]:.0f})'
-    for controller, s in data['summary'].items():
-        rows.append([controller, int(s['steps']), int(s['aborted']), int(s['faulted']),
-                     f'{s["significant"]:.0f} / {s["accurate"]:.0f} / {s["resolved"]:.0f}',
-                     med(s, 't50_s', 1e3, 1), med(s, 'delay_s', 1e3, 1),
-                     med(s, 'true_delay_s', 1e3, 1), med(s, 'settling_time_s', 1e3, 1),
-                     int(s['unsettled']), med(s, 'true_settling_time_s', 1e3, 1),
-                     int(s['true_unsettled']), med(s, 'in_position_s', 1e3, 1),
-                     med(s, 'steady_state_error_rms_m', 1e9, 2),
-                     med(s, 'true_jitter_rms_m', 1e9, 2)])
-    parts.append(_table(['controller', 'steps', 'aborted', 'faulted',
-                         'significant / accurate / resolved', 'median t50 [ms] (n)',
-                         'median delta-t [ms] (n)', 'median true delta-t [ms] (n)',
-                         'median settling [ms] (n)', 'unsettled',
-                         'median true settling [ms] (n)', 'true unsettled',
-                         'median in position [ms] (n)', 'median ss RMS [nm] (n)',
-                         'median true jitter at rest [nm] (n)'], rows))
+    parts.append(_summary_table(data['summary']))
     parts.append('<p>Medians take the complete steps (aborted and faulted ones are left out); '
                  'delta-t, t50 and overshoot only steps whose move is significant and wider '
                  'than twice its noise band; (n) is the number of steps behind each median.</p>')
@@ -330,8 +333,10 @@ def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: D
         both = c['comparison']
         text = html.escape(format_comparison(both)).replace('\n', '<br>') if both else \
             'no PID and PID + IMC steps to compare'
-        parts.append(f'<p>Compared with {html.escape(c["bag"]["path"])}, both bags: '
-                     f'{text}</p>')
+        parts.append(f'<h2>Compared with {html.escape(c["bag"]["path"])}</h2>')
+        parts.append(_summary_table(c['summary']))
+        parts.append(f'<p>Both bags together: {text}</p>')
+        parts.append(_summary_table(c['combined_summary']))
     for stem, title in (('run', 'Position and set-point'), ('steps', 'Steps aligned'),
                         ('compare', 'PID against PID + IMC'), ('imc', 'IMC internals'),
                         ('timing', 'Loop timing')):
@@ -364,11 +369,13 @@ def write_html(path: Path, analysis: Analysis, timing: RecordedTiming, images: D
     last: Dict[str, Any] = {}
     for status in analysis.run.diagnostics:
         last[status.name] = status
-    if last:
-        parts.append('<h2>Last diagnostics of each node</h2>')
+    if last:  # reference material: folded, one node per fold
+        parts.append(f'<h2>Last diagnostics of each node ({len(last)})</h2>')
         for name, status in sorted(last.items()):
-            parts.append(f'<h3>{html.escape(name)}: {html.escape(status.message)}</h3>')
+            parts.append(f'<details><summary>{html.escape(name)}: '
+                         f'{html.escape(status.message)}</summary>')
             parts.append(_table(['key', 'value'], sorted(status.values.items()), left=2))
+            parts.append('</details>')
     parts.append('</body></html>')
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -6,16 +6,21 @@ Loop timing seen in a bag: servo periods and command latencies from the recorded
 * period as received: consecutive receive times of ``joint_states`` at the recorder (the real
   loop rate, with DDS and scheduling jitter);
 * command latency: receive time of the ``joint_command`` answering a sample minus the receive
-  time of that sample, both at the recorder, matched by stamp (one clock, no offset).
+  time of that sample, both at the recorder, matched by stamp (one clock, no offset);
+* real-time factor: stamp time over receive time per block of samples (in lockstep the speed of
+  the simulation, which the host sets; the figure shows it instead of a latency there).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 from typing import Dict
 
 from friction_drive_axis.analysis.recorded import RecordedRun
 from friction_drive_axis.timebase import NS_PER_S
 import numpy as np
+
+#: samples per block of the real-time factor
+BLOCK = 1000
 
 
 @dataclass(frozen=True)
@@ -25,6 +30,9 @@ class RecordedTiming:
     period_stamp_s: np.ndarray
     period_received_s: np.ndarray
     latency_s: np.ndarray
+    #: stamp time over receive time per block of :data:`BLOCK` samples (lockstep: the speed of
+    #: the simulation against the wall clock, which the host sets)
+    realtime_factor: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @staticmethod
     def stats(values: np.ndarray) -> Dict[str, float]:
@@ -57,4 +65,10 @@ def loop_timing(run: RecordedRun) -> RecordedTiming:
         _, i, j = np.intersect1d(js.stamp_ns, jc.stamp_ns, assume_unique=False,
                                  return_indices=True)
         latency = (jc.log_ns[j] - js.log_ns[i]) / NS_PER_S
-    return RecordedTiming(period_stamp, period_log, latency)
+    factor = np.zeros(0)
+    if len(js) > BLOCK:
+        ends = np.arange(0, len(js), BLOCK)
+        d_sim, d_wall = np.diff(js.stamp_ns[ends]), np.diff(js.log_ns[ends])
+        ok = (d_sim > 0) & (d_wall > 0)
+        factor = d_sim[ok] / d_wall[ok]
+    return RecordedTiming(period_stamp, period_log, latency, factor)

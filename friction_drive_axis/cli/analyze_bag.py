@@ -150,6 +150,9 @@ def main(argv: Optional[List[str]] = None) -> int:
     if compare is not None:
         print(f'--- {args.compare}')
         print(format_table(compare.steps))
+        other = format_summary(compare)
+        if other:
+            print(other)
         both = combined(analysis, compare).comparison()
         if both is not None:
             print('both bags: ' + format_comparison(both))
