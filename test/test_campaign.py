@@ -35,7 +35,9 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     assert metrics['delay_removed_fraction'] >= 0.90
     # the shipped Foxglove and PlotJuggler layouts plot what the demo's bag holds
     counts = check_against_bag(run / 'campaign.mcap', namespace='/axis_demo')
-    assert counts['/axis_demo/step_results'] == len(metrics['steps'])
+    # one numeric record per step event (the identification phase's steps included)
+    assert counts['/axis_demo/step_results'] == \
+        metrics['bag']['topics']['/axis_demo/step_events']['count'] >= len(metrics['steps'])
     summary = metrics['summary']
     assert summary['pid']['median_delay_s'] >= 0.100
     assert summary['pid+imc']['resolved_fraction'] == 1.0

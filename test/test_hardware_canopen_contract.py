@@ -15,6 +15,9 @@ class TestCanopenBackendContract(BackendContract):
 
     def make_silent_backend(self):
         """Return a backend whose drive goes silent at NMT start: no SDO answer, no TPDO."""
-        backend = CanopenBackend(*contract_configs(**canopen_flat(sdo_timeout_s=0.05)))
+        # the SDO set-up at open must be answered before the drive goes silent: a timeout with
+        # room for a loaded host (0.05 s failed at load 17); closing the silent drive waits it
+        # out once per SDO
+        backend = CanopenBackend(*contract_configs(**canopen_flat(sdo_timeout_s=1.0)))
         backend.drive.mute_at_start = True
         return backend
