@@ -95,6 +95,13 @@ def test_compare_pid_against_pid_imc(bags, tmp_path, capsys):
     assert (tmp_path / 'compare.png').read_bytes().startswith(PNG)
     code, out, _ = run(capsys, bags / 'pid', '--compare', bags / 'imc')
     assert 'both bags: PID + IMC removes' in out and 'true jitter at rest' in out
+    assert 'pid: 3 steps;' in out and 'pid+imc: 3 steps;' in out  # each bag's summary
+    html = tmp_path / 'report.html'
+    code, _, err = run(capsys, bags / 'pid', '--compare', bags / 'imc', '--html', html)
+    assert code == 0, err
+    text = html.read_text(encoding='utf-8')
+    # a summary table per bag and one for both, not a sentence
+    assert text.count('median true jitter at rest [nm] (n)') == 3 and 'Compared with' in text
 
 
 def test_truncated_bag_is_read_with_a_warning(bags, tmp_path, capsys):
@@ -191,7 +198,7 @@ def test_non_utf8_metadata_yaml_is_a_warning_not_a_traceback(bags, tmp_path, cap
     code, out, err = run(capsys, copy)
     assert code == 0 and 'Traceback' not in err, err
     assert 'metadata.yaml is not valid rosbag2 metadata' in err
-    assert 'pid+imc: 3 steps, median t50' in out
+    assert 'pid+imc: 3 steps; 3 significant, 3 accurate, 3 resolved; median' in out
 
 
 def test_figure_series_are_decimated_to_their_end():

@@ -17,9 +17,11 @@ topics needs, in the order the offline ``simulate`` uses, so a lockstep ROS run 
   the right state); while the driver reports *disabled* the answer is a zero force and the core
   is re-initialised at the measured position every sample; on the change to *enabled* it is
   reset there once more (bumpless: the reference is the measured position);
-* parameter changes, ``~/reset`` and ``~/set_imc`` are queued and applied at the next sample
-  boundary, never in the middle of an update; a change of the proportional gain hands its
-  step over to the integrator (:func:`.live_gains.bumpless_gains`);
+* parameter changes, ``~/reset``, ``~/set_imc`` and ``~/excite`` are queued and applied at the
+  next sample boundary, never in the middle of an update; a change of the proportional gain
+  hands its step over to the integrator (:func:`.live_gains.bumpless_gains`); an excitation is
+  refused (with the reason) while the output is off, feedback is stale, set-points are pending
+  or the reference moves (:meth:`request_excitation`);
 * a following error (reference - position) beyond ``following_error_max_m`` latches a fault:
   output zero (the core held at the measured position) until ``~/reset`` or the driver's
   next enable change;
@@ -44,12 +46,15 @@ from friction_drive_axis.core.config.controller import ControllerConfig, transpo
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.control.controller import AxisController
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
+from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS
 from friction_drive_axis.nodes.controller.live_gains import bumpless_gains
 from friction_drive_axis.nodes.controller.setpoint_scope import Refusal, refusal, SetpointScope
 from friction_drive_axis.timebase import s_to_ns
 
 #: samples kept while waiting for the driver's enable state
 DEFER_CAPACITY = 1000
+#: index of output_n in the controller_state values (applied_n follows it)
+_OUTPUT = CONTROLLER_STATE_FIELDS.index('output_n')
 
 Answer = Callable[[int, float, Sequence[float]], None]
 
@@ -94,6 +99,7 @@ class ControlLoop:
         self._pending_config: Optional[ControllerConfig] = None
         self._pending_imc: Optional[bool] = None
         self._pending_reset = False
+        self._pending_excite: Optional[bool] = None
 
     # -- inputs --------------------------------------------------------------------------------
     def on_enabled(self, enabled: bool) -> None:
@@ -197,6 +203,33 @@ class ControlLoop:
         """Bumpless reset at the next sample: reference := measured position, queue cleared."""
         self._pending_reset = True
 
+    def excitation_refusal(self) -> str:
+        """Return why an excitation cannot start now ('' when it can)."""
+        if self.driver_enabled is None:
+            return "the output is off: the driver's state is not known yet"
+        if not self.driver_enabled:
+            return 'the output is off (the driver is disabled)'
+        if self.stale:
+            return 'stale feedback: no joint_states'
+        if self.schedule.pending:
+            return (f'the reference is moving: {self.schedule.pending} set-point(s) pending '
+                    '(a step is running)')
+        return self.ctrl.excitation_refusal()
+
+    def request_excitation(self, start: bool) -> str:
+        """
+        Start (or fade out) the configured excitation at the next sample.
+
+        :returns: '' when queued, else why a start is refused (nothing is queued then).
+        """
+        if start:
+            reason = self.excitation_refusal()
+            if reason:
+                self.counters['excitations_refused'] += 1
+                return reason
+        self._pending_excite = start
+        return ''
+
     # -- the sample ----------------------------------------------------------------------------
     def _reinit(self, y: float, hold_n: float = 0.0) -> None:
         self.ctrl.reset(y, hold_n)
@@ -249,6 +282,8 @@ class ControlLoop:
             ctrl.reset(y, ctrl.held_force_n() if self._acting else 0.0)
             self.schedule.clear()
             self.counters['resets'] += 1
+        if self._pending_excite is not None:
+            self._start_or_stop_excitation(self._pending_excite)
         enabled = bool(self.driver_enabled) and self.fault is None
         if not enabled:
             self._reinit(y)
@@ -275,10 +310,20 @@ class ControlLoop:
         self.last_stamp_ns = stamp_ns
         self.counters['samples'] += 1
         values = ctrl.state_values() if self.record_state else ()
-        if values and not enabled:
-            values = values[:-2] + (0.0, 0.0)  # output_n, applied_n: nothing commanded
+        if values and not enabled:  # output_n, applied_n: nothing commanded
+            values = values[:_OUTPUT] + (0.0, 0.0) + values[_OUTPUT + 2:]
         self._last_force, self._last_values = force, values
         self._answer(stamp_ns, force, values)
+
+    def _start_or_stop_excitation(self, start: bool) -> None:
+        self._pending_excite = None
+        if not start:
+            self.ctrl.stop_excitation('stopped by ~/excite')
+        elif self.excitation_refusal():  # the state changed since the request
+            self.counters['excitations_refused'] += 1
+        else:
+            self.ctrl.start_excitation()
+            self.counters['excitations'] += 1
 
     # -- reporting -----------------------------------------------------------------------------
     def refusals_to_report(self) -> Optional[str]:
@@ -297,7 +342,8 @@ class ControlLoop:
                 'travel_setpoints',
                 'overflow_setpoints', 'scope_dropped', 'history_dropped', 'saturated',
                 'stale_events', 'stale_resets', 'enable_resets', 'resets',
-                'following_error_faults', 'force_limit_changes')
+                'following_error_faults', 'force_limit_changes', 'excitations',
+                'excitations_refused')
         values = [('clock_mode', self.shared.clock_mode), ('fault', self.fault or ''),
                   ('driver_enabled', str(self.driver_enabled)), ('stale', str(self.stale)),
                   ('imc_enabled', str(ctrl.imc.enabled)), ('imc_engaged', str(ctrl.imc.engaged)),
@@ -310,6 +356,8 @@ class ControlLoop:
                   ('last_refused_setpoint',
                    self.scope.last.reason if self.scope.last is not None else ''),
                   ('held_force_n', repr(ctrl.held_force_n())),
-                  ('force_limit_n', repr(ctrl.pid.output_limit_n))]
+                  ('force_limit_n', repr(ctrl.pid.output_limit_n)),
+                  ('excitation_active', str(ctrl.excitation.active)),
+                  ('excitation_ended', ctrl.excitation.reason)]
         values += [(k, str(c[k])) for k in keys]
         return values
