@@ -30,8 +30,9 @@ CONSOLE_SCRIPTS = [
 # ---------------------------------------------------------------------------------------------
 COMPILED_MODULES = ['core.plant.actuator', 'core.plant.encoder', 'core.plant.friction',
                     'core.plant.model', 'core.control.controller', 'core.control.filters',
-                    'core.control.imc', 'core.control.pid', 'core.control.reference',
-                    'core.control.setpoints', 'core.simulation.closed_loop', 'timebase']
+                    'core.control.imc', 'core.control.pid', 'core.control.playout',
+                    'core.control.reference', 'core.control.setpoints',
+                    'core.simulation.closed_loop', 'timebase']
 
 
 def compiled_extensions():

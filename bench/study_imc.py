@@ -49,7 +49,8 @@ def main() -> None:
                                                      'controller.imc.cutoff_hz': cutoff},
                 pid_delay)
     print('one sample of transport delay (realtime clock mode):')
-    row('order 2, 300 Hz, realtime', {'shared.clock_mode': 'realtime'}, pid_delay)
+    row('order 2, 300 Hz, realtime', {'shared.clock_mode': 'realtime',
+                                      'shared.command_delay_samples': 1}, pid_delay)
     print('DAC resolution (order 2, 300 Hz):')
     for bits in (12, 14, 16):
         row(f'{bits}-bit DAC', {'shared.dac_bits': bits}, pid_delay)

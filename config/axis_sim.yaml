@@ -15,6 +15,8 @@
     mass_eq_kg: 10.2            # M + J / r^2: the IMC's model mass
     position_min_m: -0.1
     position_max_m: 0.1
+    command_delay_samples: -1   # realtime: periods from a state to its command's action;
+                                # -1: 1 in axis_container, 2 in separate processes
     encoder:
       preset: 16nm              # 16nm: sigma 2.67 nm, 1 nm counts | 1nm: sigma 0.167 nm, 0.1 nm
 
@@ -51,6 +53,12 @@
       bitrate: 1000000
       mode: lockstep            # lockstep | free_running (needs clock_mode realtime)
       simulated_device: true    # the plant behind the DBC, in-process (virtual bus only)
+    realtime:                   # clock_mode realtime only; in axis_container its own apply
+      priority: 80              # SCHED_FIFO of the servo thread (others 79); 0: normal
+      cpu: -1                   # pin the servo thread to this CPU; -1: any
+      lock_memory: false        # mlockall: ~0.4 GB resident per process
+      gc: freeze                # collect, freeze, collect outside the cycle | default
+      gc_period_s: 1.0
 
 /**/axis_controller:
   ros__parameters:
@@ -71,10 +79,16 @@
       order: 2
       warmup_s: 0.05
       limit_n: 10.0
-      transport_delay_samples: -1   # -1: 0 in lockstep, 1 in realtime
+      transport_delay_samples: -1   # -1: 0 in lockstep, command_delay_samples in realtime
     profile:
       max_velocity_m_s: 0.0     # 0: the reference steps straight to the target
       max_acceleration_m_s2: 0.0
+    realtime:                   # as the driver's
+      priority: 80              # SCHED_FIFO of the servo thread (others 79); 0: normal
+      cpu: -1                   # pin the servo thread to this CPU; -1: any
+      lock_memory: false        # mlockall: ~0.4 GB resident per process
+      gc: freeze                # collect, freeze, collect outside the cycle | default
+      gc_period_s: 1.0
 
 /**/step_sequencer:
   ros__parameters:
@@ -112,6 +126,18 @@
     max_bag_size_bytes: 0           # 0: no split
     max_bag_duration_s: 0.0
     queue_depth: 10000              # 5 s at 2 kHz
+
+# axis_container: driver, controller and sequencer in one process (bringup --compose)
+/**/axis_container:
+  ros__parameters:
+    sequencer: true
+    realtime:                   # the process's scheduling: the driver's and controller's
+                                # realtime.* are not applied in the container
+      priority: 80              # SCHED_FIFO of the servo thread (others 79); 0: normal
+      cpu: -1                   # pin the servo thread to this CPU; -1: any
+      lock_memory: false        # mlockall: ~0.4 GB resident per process
+      gc: freeze                # collect, freeze, collect outside the cycle | default
+      gc_period_s: 1.0
 
 # Not a node: the paper's design procedure (eqs. 1-9) read by `design_report`; ROS ignores it.
 /**/design_report:

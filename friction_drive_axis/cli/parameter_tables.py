@@ -14,6 +14,7 @@ from friction_drive_axis.core.config.canopen import CanopenConfig
 from friction_drive_axis.core.config.controller import ControllerConfig
 from friction_drive_axis.core.config.design import DesignConfig
 from friction_drive_axis.core.config.driver import DriverConfig
+from friction_drive_axis.core.config.realtime import ContainerConfig
 from friction_drive_axis.core.config.recorder import RecorderConfig
 from friction_drive_axis.core.config.schema import markdown_table
 from friction_drive_axis.core.config.sequencer import SequencerConfig
@@ -25,11 +26,13 @@ SECTIONS = (
      'diagnostics_period_s, sim.fault)', DriverConfig, ('can.', 'canopen.')),
     ('CAN backend (`can.*` of the driver; read-only)', CanConfig, ()),
     ('CANopen backend (`canopen.*` of the driver; read-only)', CanopenConfig, ()),
-    ('Controller (`/**/axis_controller`; all live, applied at the next sample)',
-     ControllerConfig, ()),
+    ('Controller (`/**/axis_controller`; live, applied at the next sample, but realtime.* '
+     'fixed at start-up)', ControllerConfig, ()),
     ('Step sequencer (`/**/step_sequencer`; live, applied from the next job)',
      SequencerConfig, ()),
     ('MCAP recorder (`/**/mcap_recorder`)', RecorderConfig, ()),
+    ('Container (`/**/axis_container`: driver, controller and sequencer in one process; '
+     'fixed at start-up; its realtime.* are the ones applied there)', ContainerConfig, ()),
     ('Design report (`/**/design_report`; read by `design_report`, ignored by ROS)',
      DesignConfig, ()),
 )

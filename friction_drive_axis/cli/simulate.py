@@ -5,8 +5,8 @@ Usage::
 
     simulate [--config FILE] [--controller pid|pid+imc] [--pattern staircase|reverse|updown]
              [--step 25e-9] [--steps 6] [--dwell 1.0] [--rate 2000] [--encoder 16nm|1nm]
-             [--friction on|off] [--seed 1] [--no-nominal] [--no-compare] [--json]
-             [--out FILE.npz|.csv]
+             [--friction on|off] [--seed 1] [--late P2,P3 [--late-seed 12]]
+             [--command-delay D] [--no-nominal] [--no-compare] [--json] [--out FILE.npz|.csv]
 
 The run calls exactly what the ROS nodes call (the plant's tick and the controller's update,
 in the lockstep order), so a lockstep ROS run of the same file and seed reproduces ``--out``
@@ -14,6 +14,12 @@ bit for bit. With friction on, the same controller also runs on the frictionless
 give Delta-t per step. Every metric is given on the measured position and, next to it, on the
 true carriage position (``T`` columns). With PID + IMC, PID alone runs the same plan too, so
 the summary shows the IMC's gain next to its price (Delta-t removed, true jitter at rest).
+
+``--late 0.3,0.05`` runs ``clock_mode: realtime`` with late commands: 30 % of them reach the
+driver two periods after their state, 5 % three, the rest one (seeded by ``--late-seed``, the
+same delays in the frictionless run and in PID's); the driver plays them out
+``command_delay_samples`` late (``--command-delay``; 2 unless the file sets it) and pays a later
+one back.
 """
 
 import argparse
@@ -28,6 +34,7 @@ from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.config.schema import to_flat
 from friction_drive_axis.core.control.tuning import TUNED_PID
+from friction_drive_axis.core.simulation.closed_loop import LateCommands
 from friction_drive_axis.core.simulation.study import CaseResult, compare, CONTROLLERS, run_case
 from friction_drive_axis.core.steps.plans import make_plan, PATTERNS, step_sizes
 from friction_drive_axis.core.steps.summary import format_comparison, metrics_floor
@@ -51,6 +58,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--encoder', choices=('16nm', '1nm'), help='encoder preset')
     p.add_argument('--friction', choices=('on', 'off'), help='pre-rolling friction')
     p.add_argument('--seed', type=int, help='encoder-noise seed')
+    p.add_argument('--late', metavar='P2,P3',
+                   help='realtime with late commands: fractions two and three periods late')
+    p.add_argument('--late-seed', type=int, default=12, help='seed of the late commands')
+    p.add_argument('--command-delay', type=int, metavar='D',
+                   help='command_delay_samples: periods from a state to its command (realtime)')
     p.add_argument('--no-nominal', action='store_true',
                    help='skip the frictionless run (no Delta-t)')
     p.add_argument('--no-compare', action='store_true',
@@ -81,7 +93,28 @@ def apply_arguments(config: AxisConfig, args: argparse.Namespace) -> AxisConfig:
         overrides['driver.plant.friction.model'] = 'dahl' if args.friction == 'on' else 'none'
     if args.seed is not None:
         overrides['driver.plant.seed'] = args.seed
+    if args.late is not None:
+        overrides['shared.clock_mode'] = 'realtime'
+    if args.command_delay is not None:
+        overrides['shared.command_delay_samples'] = args.command_delay
     return with_overrides(config, overrides)
+
+
+def late_commands(args: argparse.Namespace) -> Optional[LateCommands]:
+    """
+    Return the delay model of ``--late P2,P3`` (None without it).
+
+    :raises ValueError: not two fractions that add up to at most one.
+    """
+    if args.late is None:
+        return None
+    parts = args.late.split(',')
+    try:
+        two, three = (float(v) for v in parts)
+    except ValueError:
+        raise ValueError(f'--late needs two fractions P2,P3 (e.g. 0.3,0.05), got '
+                         f'{args.late!r}') from None
+    return LateCommands(two, three, args.late_seed)
 
 
 def config_summary(config: AxisConfig, controller: str) -> Dict[str, Any]:
@@ -92,6 +125,7 @@ def config_summary(config: AxisConfig, controller: str) -> Dict[str, Any]:
         'controller': controller, 'rate_hz': config.shared.rate_hz,
         'clock_mode': config.shared.clock_mode, 'dac_bits': config.shared.dac_bits,
         'encoder_preset': config.shared.encoder.preset,
+        'command_delay_samples': config.shared.command_delay,
         'encoder_noise_std_m': noise, 'encoder_resolution_m': resolution,
         'friction': config.driver.plant.friction.model, 'seed': config.driver.plant.seed,
         'kp_n_per_m': pid.kp_n_per_m, 'ki_n_per_m_s': pid.ki_n_per_m_s,
@@ -111,7 +145,17 @@ def format_config(c: Dict[str, Any]) -> str:
             f'{c["imc_cutoff_hz"]:g} Hz ({c["imc_model_input"]}), encoder {c["encoder_preset"]} '
             f'(sigma {c["encoder_noise_std_m"] * 1e9:.3g} nm, counts '
             f'{c["encoder_resolution_m"] * 1e9:g} nm), {c["dac_bits"]}-bit DAC, friction '
-            f'{c["friction"]}, seed {c["seed"]}')
+            f'{c["friction"]}, seed {c["seed"]}' + _late_text(c))
+
+
+def _late_text(c: Dict[str, Any]) -> str:
+    """Return the realtime command delay and the late commands of the run ('' in lockstep)."""
+    if c['clock_mode'] != 'realtime':
+        return ''
+    late = c.get('late_commands')
+    return (f', commands played out {c["command_delay_samples"]} periods late'
+            + (f', {late["two"]:g} of them 2 and {late["three"]:g} 3 periods late (seed '
+               f'{late["seed"]})' if late else ''))
 
 
 def resolution_floor(config: AxisConfig, case: CaseResult) -> Dict[str, float]:
@@ -156,6 +200,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         config = apply_arguments(load_config(args.config), args)
+        late = late_commands(args)
         seq = config.sequencer
         sizes = step_sizes(seq.pattern, seq.step_size_m, seq.steps, seq.custom_steps_m)
         plan = make_plan(sizes, seq.dwell_s, start_s=args.start,
@@ -164,16 +209,20 @@ def main(argv: Optional[List[str]] = None) -> int:
             print(f'{PROG}: {args.controller}, {len(sizes)} steps, {plan.duration_s:.2f} s at '
                   f'{config.shared.rate_hz:.0f} Hz ...', file=sys.stderr)
         wall = time.perf_counter()
-        case = run_case(config, plan, args.controller, with_nominal=not args.no_nominal)
+        case = run_case(config, plan, args.controller, with_nominal=not args.no_nominal,
+                        late=late)
         wall = time.perf_counter() - wall
         reference = None
         if args.controller == 'pid+imc' and not args.no_compare:
-            reference = run_case(config, plan, 'pid', with_nominal=not args.no_nominal)
+            reference = run_case(config, plan, 'pid', with_nominal=not args.no_nominal,
+                                 late=late)
         if args.out:
             case.result.save(args.out)
     except (AxisError, OSError, ValueError) as err:
         return fail(PROG, str(err))
     summary = config_summary(config, args.controller)
+    if late is not None:
+        summary['late_commands'] = {'two': late.two, 'three': late.three, 'seed': late.seed}
     floor = resolution_floor(config, case)
     comparison = compare(reference, case) if reference is not None else None
     if args.json:

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 from friction_drive_axis.core.config.controller import check_controller, ControllerConfig
 from friction_drive_axis.core.config.design import DesignConfig
 from friction_drive_axis.core.config.driver import check_driver, DriverConfig
+from friction_drive_axis.core.config.realtime import ContainerConfig
 from friction_drive_axis.core.config.recorder import RecorderConfig
 from friction_drive_axis.core.config.schema import Section, section
 from friction_drive_axis.core.config.sequencer import SequencerConfig
@@ -20,6 +21,7 @@ class AxisConfig(Section):
     controller: ControllerConfig = section(ControllerConfig)
     sequencer: SequencerConfig = section(SequencerConfig)
     recorder: RecorderConfig = section(RecorderConfig)
+    container: ContainerConfig = section(ContainerConfig)
     design: DesignConfig = section(DesignConfig)
 
     def check(self) -> None:

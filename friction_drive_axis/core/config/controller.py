@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 
+from friction_drive_axis.core.config.realtime import RealtimeConfig
 from friction_drive_axis.core.config.schema import param, Section, section
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.errors import ConfigurationError
@@ -48,8 +49,8 @@ class ImcConfig(Section):
                              'commands delayed by transport_delay_samples',
                              choices=('applied', 'command'))
     transport_delay_samples: int = param(-1, 'model_input command: samples between a command '
-                                         'and its action; -1: 0 in lockstep, 1 in realtime',
-                                         low=-1, high=8)
+                                         'and its action; -1: 0 in lockstep, '
+                                         'command_delay_samples in realtime', low=-1, high=8)
 
 
 @dataclass(frozen=True)
@@ -72,6 +73,7 @@ class ControllerConfig(Section):
     pid: PidConfig = section(PidConfig)
     imc: ImcConfig = section(ImcConfig)
     profile: ProfileConfig = section(ProfileConfig)
+    realtime: RealtimeConfig = section(RealtimeConfig)
 
 
 def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None:
@@ -92,7 +94,7 @@ def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None
 
 
 def transport_delay_samples(shared: SharedConfig, imc: ImcConfig) -> int:
-    """Resolve ``imc.transport_delay_samples = -1`` from the clock mode."""
+    """Resolve ``imc.transport_delay_samples = -1``: the loop's command delay (0 in lockstep)."""
     if imc.transport_delay_samples >= 0:
         return imc.transport_delay_samples
-    return 0 if shared.clock_mode == 'lockstep' else 1
+    return shared.command_delay

@@ -7,6 +7,7 @@ from typing import Tuple
 from friction_drive_axis.core.config.can import CanConfig, check_can
 from friction_drive_axis.core.config.canopen import CanopenConfig, check_canopen
 from friction_drive_axis.core.config.plant import PlantConfig
+from friction_drive_axis.core.config.realtime import RealtimeConfig
 from friction_drive_axis.core.config.schema import param, Section, section
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.errors import ConfigurationError
@@ -69,6 +70,7 @@ class DriverConfig(Section):
     can: CanConfig = section(CanConfig)
     canopen: CanopenConfig = section(CanopenConfig)
     sim: SimulatedDeviceConfig = section(SimulatedDeviceConfig)
+    realtime: RealtimeConfig = section(RealtimeConfig)
 
 
 def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:

@@ -30,6 +30,7 @@ NODE_SECTIONS = {
     'axis_controller': 'controller',
     'step_sequencer': 'sequencer',
     'mcap_recorder': 'recorder',
+    'axis_container': 'container',  # driver, controller and sequencer in one process
     'design_report': 'design',  # not a node: read by design_report, ignored by ROS
 }
 SHARED_KEY = '/**'

@@ -12,6 +12,11 @@ from friction_drive_axis.errors import ConfigurationError
 from friction_drive_axis.timebase import NS_PER_S, ns_to_s
 
 
+#: the longest command delay a realtime loop may be configured with [servo periods]
+MAX_COMMAND_DELAY_SAMPLES = 4
+#: ``command_delay_samples: -1`` in separate processes (the axis_container sets 1)
+SEPARATE_COMMAND_DELAY_SAMPLES = 2
+
 ENCODER_PRESETS = {
     # name: (noise standard deviation [m], quantisation step [m])
     '16nm': (2.67e-9, 1.0e-9),   # the paper's 16 nm noise band read as 6 sigma peak to peak
@@ -56,7 +61,8 @@ class SharedConfig(Section):
 
     rate_hz: float = param(2000.0, 'Servo rate', unit='Hz', low=100.0, high=20000.0)
     clock_mode: str = param('lockstep', 'lockstep: the driver waits for each command; realtime: '
-                            'wall-clock timer, latest command held',
+                            'a servo thread on absolute wall-clock deadlines, each command '
+                            'applied command_delay_samples after its state',
                             choices=('lockstep', 'realtime'))
     joint_name: str = param('axis', 'Name of the prismatic joint in joint_states')
     dac_bits: int = param(16, 'DAC resolution, bipolar over +-current_max_a', unit='bit',
@@ -69,13 +75,22 @@ class SharedConfig(Section):
                               unit='kg', low=1e-3, high=1e4)
     position_min_m: float = param(-0.1, 'Lower travel limit', unit='m', low=-10.0, high=10.0)
     position_max_m: float = param(0.1, 'Upper travel limit', unit='m', low=-10.0, high=10.0)
+    command_delay_samples: int = param(
+        -1, 'realtime: servo periods from publishing a state to applying the command that '
+        'answers it; the driver plays every command out with this fixed delay and pays a later '
+        'one back when it arrives (-1: 1 in the axis_container, 2 in separate processes)',
+        low=-1, high=MAX_COMMAND_DELAY_SAMPLES)
     encoder: EncoderConfig = section(EncoderConfig)
 
     def check(self) -> None:
-        """Require ordered travel limits."""
+        """Require ordered travel limits and a command delay of -1 or at least one period."""
         if self.position_min_m >= self.position_max_m:
             raise ConfigurationError('position_max_m', self.position_max_m,
                                      f'> position_min_m = {self.position_min_m!r} m')
+        if self.command_delay_samples == 0:
+            raise ConfigurationError('command_delay_samples', 0,
+                                     f'-1 (auto) or 1 .. {MAX_COMMAND_DELAY_SAMPLES} (a command '
+                                     'cannot act in the period of the state it answers)')
 
     @property
     def period_ns(self) -> int:
@@ -86,6 +101,20 @@ class SharedConfig(Section):
     def dt_s(self) -> float:
         """Return the servo period in seconds, derived from :attr:`period_ns`."""
         return ns_to_s(self.period_ns)
+
+    @property
+    def command_delay(self) -> int:
+        """
+        Return the command delay in servo periods: 0 in lockstep, else the configured one.
+
+        ``-1`` resolves to :data:`SEPARATE_COMMAND_DELAY_SAMPLES` (what the driver plays out in
+        separate processes); the ``axis_container`` gives its nodes an explicit 1.
+        """
+        if self.clock_mode == 'lockstep':
+            return 0
+        if self.command_delay_samples > 0:
+            return self.command_delay_samples
+        return SEPARATE_COMMAND_DELAY_SAMPLES
 
     @property
     def force_max_n(self) -> float:

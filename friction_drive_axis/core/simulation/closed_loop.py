@@ -5,17 +5,26 @@ Per tick k (t_k = k * period): ``y = plant.output()``; at k = 0 the controller i
 (it holds the measured position until the first set-point); the target in effect at t_k (the
 last set-point stamped <= t_k); ``u = controller.update(y, target)``; ``plant.apply(u)``. The
 ROS driver and controller call exactly these methods in exactly this order, so a lockstep ROS
-run reproduces a simulation bit for bit. In ``realtime`` clock mode the driver applies, at tick
-k, the command that answered tick k-1; the simulation models that one-sample transport delay
-too.
+run reproduces a simulation bit for bit.
+
+In ``realtime`` clock mode the driver plays commands out (:class:`~friction_drive_axis.core.
+control.playout.CommandPlayout`): over period k it applies the command answering state
+k - D, D = ``command_delay_samples`` (resolved as in separate processes: 2 unless set), and
+pays a later one back. The simulation makes the same calls. Each command k reaches the driver
+at the start of period k + 1 (one period late: it cannot act in the period of its own state),
+or later with :class:`LateCommands` (``simulate --late``): two periods late with probability
+``two``, three with ``three``, seeded on its own; delivery is in order (one reliable channel), so
+command k never arrives before command k - 1.
 """
 
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, Union
+from typing import Deque, Dict, List, Optional, Tuple, Union
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.control.playout import CommandPlayout
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.steps.plans import StepPlan
@@ -60,20 +69,61 @@ class SimulationResult:
             raise ValueError(f'output file must end in .npz or .csv, got {path.name!r}')
 
 
-def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
+@dataclass(frozen=True)
+class LateCommands:
+    """
+    Commands later than one period, at random (the delay model of ``simulate --late``).
+
+    :param two: fraction of the commands that reach the driver two periods after their state.
+    :param three: fraction that reach it three periods after (the rest: one period).
+    :param seed: seed of the delays (independent of the plant's noise).
+    """
+
+    two: float = 0.0
+    three: float = 0.0
+    seed: int = 12
+
+    def __post_init__(self) -> None:
+        """Require fractions that add up to at most one."""
+        if not (0.0 <= self.two <= 1.0 and 0.0 <= self.three <= 1.0
+                and self.two + self.three <= 1.0):
+            raise ValueError(f'late fractions must be >= 0 and add up to <= 1, got '
+                             f'{self.two!r}, {self.three!r}')
+
+    def arrivals(self, ticks: int) -> List[int]:
+        """Return, per command k, the period at whose start it reaches the driver (in order)."""
+        r = np.random.default_rng(self.seed).random(ticks)
+        delays = np.where(r < self.three, 3, np.where(r < self.three + self.two, 2, 1))
+        out, last = [], 0
+        for k in range(ticks):
+            last = max(k + int(delays[k]), last)
+            out.append(last)
+        return out
+
+
+def simulate(config: AxisConfig, plan: StepPlan,
+             late: Optional[LateCommands] = None) -> SimulationResult:
     """
     Run the closed loop from t = 0 to the end of the plan.
 
     :param config: the whole axis configuration (plant from the driver section, controller from
         the controller section, shared servo rate, DAC and encoder).
     :param plan: absolute step times and targets.
+    :param late: commands later than one period (realtime only; None: every one on time).
+    :raises ValueError: late commands in lockstep (the driver waits for each command there).
     """
     shared = config.shared
     plant = FrictionDrivePlant(config.driver.plant, shared)
     ctrl = AxisController(shared, config.controller)
     period_ns = shared.period_ns
     ticks = plan.end_ns // period_ns
-    delayed = shared.clock_mode == 'realtime'
+    delay = shared.command_delay  # 0: lockstep
+    if late is not None and not delay:
+        raise ValueError('late commands need clock_mode realtime (lockstep waits for each)')
+    playout = CommandPlayout(delay) if delay else None
+    arrivals = (late or LateCommands()).arrivals(ticks) if delay else []
+    in_flight: Deque[Tuple[int, int, float]] = deque()  # (arrival period, stamp, force)
+    limit_n = min(config.driver.force_limit_n, shared.force_max_n)
     cols = {name: [0.0] * ticks for name in SIGNALS}
     (t_s, y_m, target_m, reference_m, command_n, applied_n, x_true_m, v_true_m_s, a_pred, a_meas,
      e_f, est, comp, fric) = [cols[name] for name in SIGNALS]
@@ -84,6 +134,12 @@ def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
     imc, pid, profile = ctrl.imc, ctrl.pid, ctrl.profile
     for k in range(ticks):
         t_ns = k * period_ns
+        if playout is not None:  # the driver's cycle: take what arrived, pick, publish
+            while in_flight and in_flight[0][0] <= k:
+                _, stamp, force = in_flight.popleft()
+                playout.received(stamp, force)
+            pending = playout.force(limit_n)
+            playout.sent(t_ns)
         y = plant.output()
         if k == 0:
             ctrl.reset(y)
@@ -91,8 +147,9 @@ def simulate(config: AxisConfig, plan: StepPlan) -> SimulationResult:
         if target is None:
             target = ctrl.target_m  # hold until the first set-point
         u = ctrl.update(y, target, plant.applied_force_n)
-        if delayed:
-            u, pending = pending, u
+        if playout is not None:
+            in_flight.append((arrivals[k], t_ns, u))
+            u = pending
         t_s[k] = ns_to_s(t_ns)
         y_m[k] = y
         target_m[k] = target

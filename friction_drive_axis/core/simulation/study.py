@@ -6,11 +6,12 @@ The paper's headline in numbers: PID alone shows the pre-rolling delay Delta-t (
 """
 
 from dataclasses import dataclass
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
-from friction_drive_axis.core.simulation.closed_loop import simulate, SimulationResult
+from friction_drive_axis.core.simulation.closed_loop import (LateCommands, simulate,
+                                                             SimulationResult)
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, windows_from_steps
 from friction_drive_axis.core.steps.plans import StepPlan
 from friction_drive_axis.core.steps.summary import compare_controllers, summarize
@@ -50,10 +51,11 @@ def plan_metrics(config: AxisConfig, plan: StepPlan, result: SimulationResult,
 
 
 def run_case(config: AxisConfig, plan: StepPlan, controller: str,
-             with_nominal: bool = True) -> CaseResult:
+             with_nominal: bool = True, late: Optional[LateCommands] = None) -> CaseResult:
     """
     Simulate ``controller`` on ``plan``; with ``with_nominal`` also on the frictionless plant.
 
+    :param late: late commands (realtime), the same delays in the nominal run.
     :returns: the run on the configured plant, with ``delay_s`` filled in when a nominal run
         was made and the configured plant has friction.
     """
@@ -61,8 +63,8 @@ def run_case(config: AxisConfig, plan: StepPlan, controller: str,
     nominal = None
     if with_nominal and cfg.driver.plant.friction.model != 'none':
         nom_cfg = frictionless(cfg)
-        nominal = plan_metrics(nom_cfg, plan, simulate(nom_cfg, plan))
-    result = simulate(cfg, plan)
+        nominal = plan_metrics(nom_cfg, plan, simulate(nom_cfg, plan, late))
+    result = simulate(cfg, plan, late)
     metrics = plan_metrics(cfg, plan, result, nominal)
     return CaseResult(controller, result, metrics, summarize(metrics))
 
