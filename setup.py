@@ -20,6 +20,7 @@ CONSOLE_SCRIPTS = [
     'bringup = friction_drive_axis.cli.bringup:main',
     'recorder = friction_drive_axis.nodes.entry_points:recorder',
     'analyze_bag = friction_drive_axis.cli.analyze_bag:main',
+    'axis_container = friction_drive_axis.nodes.entry_points:axis_container',
 ]
 
 # ---------------------------------------------------------------------------------------------

@@ -15,6 +15,8 @@ DRIVER_NODE = 'axis_driver'
 CONTROLLER_NODE = 'axis_controller'
 SEQUENCER_NODE = 'step_sequencer'
 RECORDER_NODE = 'mcap_recorder'
+#: the process that runs driver, controller and sequencer together (``bringup --compose``)
+CONTAINER_NODE = 'axis_container'
 DEFAULT_NAMESPACE = '/axis'
 
 # -- topics ---------------------------------------------------------------------------------------
@@ -103,6 +105,11 @@ NODES = (NodeEntry('driver', 'driver', DRIVER_NODE),
          NodeEntry('controller', 'controller', CONTROLLER_NODE),
          NodeEntry('sequencer', 'step_sequencer', SEQUENCER_NODE),
          NodeEntry('recorder', 'recorder', RECORDER_NODE))
+#: the composed process: it runs the nodes of :data:`COMPOSED` (the sequencer unless its
+#: ``sequencer`` parameter is false) in one process
+CONTAINER = NodeEntry('container', 'axis_container', CONTAINER_NODE)
+#: the labels of the nodes the container hosts
+COMPOSED = ('driver', 'controller', 'sequencer')
 
 # -- step_events: the window and what arrived (added by the step sequencer) ----------------------
 #: further key/values of a step event: kind ('run' | 'step' | 'move'), the end of the metric

@@ -33,9 +33,20 @@ from std_srvs.srv import SetBool, Trigger
 NS = '/axis'
 
 
+#: tests run at normal priority (the shipped file asks for SCHED_FIFO in realtime): only a
+#: test of the scheduling options overrides these
+NORMAL_PRIORITY = {f'{section}.realtime.priority': 0
+                   for section in ('driver', 'controller', 'container')}
+
+
 def axis_config(overrides: Mapping[str, Any]) -> AxisConfig:
-    """Return config/axis_sim.yaml with dotted overrides (``{'driver.start_enabled': True}``)."""
-    return with_overrides(load_params_file(config_path('axis_sim.yaml')), overrides)
+    """
+    Return config/axis_sim.yaml with dotted overrides (``{'driver.start_enabled': True}``).
+
+    Every ``realtime.priority`` is 0 (normal scheduling) unless ``overrides`` sets it.
+    """
+    return with_overrides(load_params_file(config_path('axis_sim.yaml')),
+                          {**NORMAL_PRIORITY, **overrides})
 
 
 def write_config(config: AxisConfig, path: Path) -> Path:

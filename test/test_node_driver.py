@@ -8,6 +8,7 @@ ROS graph); the second runs the ``driver`` executable and calls its services as
 
 import math
 
+from friction_drive_axis.core.control.playout import CATCHUP_PERIODS
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
 from friction_drive_axis.hardware.sim_backend import SimBackend
@@ -110,11 +111,14 @@ def test_answers_older_than_the_timeout_do_not_keep_the_output_alive():
         h.clock_ns += PERIOD_NS
         h.loop.cycle(k * 5e-4)
         stamps.append(h.states[-1][0])
-    # a backlog of answers arrives at once: only those to states younger than 0.1 s count
+    # a backlog of answers arrives at once: answers to states older than 0.1 s are stale, and
+    # of the younger ones only those the playout can still apply count (the newest few)
     now = 0.2
     accepted = [h.loop.command(t, 0.1, now) for t in stamps]
-    assert not any(accepted[:190]) and all(accepted[210:])
-    assert h.loop.counters['stale_commands'] > 190
+    window = h.loop.playout.delay_samples + CATCHUP_PERIODS
+    assert not any(accepted[:-window]) and all(accepted[-window:])
+    stale, too_late = h.loop.counters['stale_commands'], h.loop.counters['too_late_commands']
+    assert stale > 190 and stale + too_late == len(stamps) - window
     assert h.loop.watchdog_deadline_s == pytest.approx(0.1995 + 0.1)
 
 
@@ -210,8 +214,8 @@ def test_republish_repeats_the_waiting_state_with_its_stamp():
         REPUBLISH_S * 1.01 + h.backend.watchdog_timeout_s)
 
 
-def test_realtime_holds_the_latest_command_and_drops_stale_ones_after_enable():
-    h = Harness(lockstep=False)
+def test_realtime_plays_commands_out_with_a_fixed_delay_and_drops_stale_ones_after_enable():
+    h = Harness(lockstep=False, **{'shared.command_delay_samples': 2})
     h.loop.start(0.0, enable=False)
     h.loop.cycle(0.0)
     old_stamp = h.states[-1][0]
@@ -219,20 +223,22 @@ def test_realtime_holds_the_latest_command_and_drops_stale_ones_after_enable():
     h.clock_ns += PERIOD_NS
     assert h.loop.enable(0.001)
     assert not h.loop.command(old_stamp, 2.0, 0.0011)     # answers a state from before enable
-    h.clock_ns += PERIOD_NS
-    h.loop.cycle(0.0015)                                  # publishes, then writes the held 0
-    stamp = h.states[-1][0]
-    assert h.loop.command(stamp, 1.5, 0.0017) and h.loop.held_n == 1.5
-    h.clock_ns += PERIOD_NS
-    h.loop.cycle(0.002)
-    older = h.states[-1][0]
-    h.clock_ns += PERIOD_NS
-    h.loop.cycle(0.0025)
-    assert h.states[-1][1].applied_force_n == pytest.approx(1.5, abs=1e-3)
-    assert h.loop.command(older, 1.0, 0.0026)             # a cycle late: counted, still held
-    assert h.loop.counters['late_commands'] == 1 and h.loop.held_n == 1.0
-    assert not h.loop.command(older, 1.0, 0.0027)         # answered twice: not matched
-    h.loop.disable(0.003)
+    assert h.loop.counters['ignored_commands'] == 2
+    forces = [1.5, -0.5, 0.75, 0.25]
+    applied = []
+    for k, force in enumerate(forces + [0.0, 0.0]):
+        h.clock_ns += PERIOD_NS
+        h.loop.cycle(0.0015 + k * 5e-4)                   # publishes state k, writes a force
+        applied.append(h.loop.held_n)
+        if k < len(forces):                               # the answer arrives within the period
+            assert h.loop.command(h.states[-1][0], force, 0.0017 + k * 5e-4)
+    # the command answering state k acts over period k + 2 (command_delay_samples 2)
+    assert applied == [0.0, 0.0] + forces
+    assert h.loop.playout.counters['on_time'] == len(forces)
+    assert h.loop.counters['late_commands'] == 0
+    # a command that answers a state older than the playout keeps nothing alive
+    assert not h.loop.command(h.states[0][0], 1.0, 0.01)
+    h.loop.disable(0.011)
     assert h.loop.held_n == 0.0 and h.enabled == [False, True, False]
 
 

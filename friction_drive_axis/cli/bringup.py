@@ -4,7 +4,7 @@
 Usage::
 
     bringup [--params FILE] [--namespace /axis] [--localhost] [--domain-id N] [--no-record]
-            [--no-sequencer] [--log-dir DIR] [--grace S]
+            [--no-sequencer] [--compose] [--log-dir DIR] [--grace S]
             [--campaign [--out runs] [--sizes 25e-9,50e-9] [--patterns updown,reverse]
                         [--steps 4] [--dwell 1.0]]
 
@@ -13,6 +13,9 @@ it records to the file's ``recorder.output_dir``, ``runs`` by default)
 with ``--ros-args --params-file FILE -r __ns:=NAMESPACE``, prints each process's output lines
 prefixed with its name, and stops all of them (SIGINT, then SIGKILL after ``--grace`` seconds,
 by PID) on Ctrl-C / SIGTERM (exit code 0) or as soon as one of them exits (exit code 1).
+``--compose`` runs driver, controller and sequencer as the same nodes in one process instead
+(``axis_container``: one servo thread for driver and controller in realtime; the recorder stays
+a process of its own).
 ``--localhost`` applies the shipped loopback-only Fast DDS profile. It stands in for a launch
 file (there is no launch wheel here).
 
@@ -46,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--record', action=argparse.BooleanOptionalAction, default=True,
                    help='start the MCAP recorder (default; --no-record: do not)')
     p.add_argument('--no-sequencer', action='store_true', help='do not start step_sequencer')
+    p.add_argument('--compose', action='store_true',
+                   help='driver, controller and sequencer in one process (axis_container)')
     p.add_argument('--log-dir', help="directory for ROS_LOG_DIR and each process's output "
                    '(default: a temporary directory, removed after a clean stop)')
     p.add_argument('--grace', type=float, default=5.0,

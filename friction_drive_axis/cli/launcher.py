@@ -2,7 +2,8 @@
 Start the axis nodes as separate processes, copy their output, stop them together.
 
 The engine of ``bringup`` (and of its ``--campaign``): :func:`bring_up` starts ``driver``,
-``controller``, ``step_sequencer`` and ``recorder`` with ``--ros-args --params-file FILE -r
+``controller``, ``step_sequencer`` and ``recorder`` (or, with ``--compose``, ``axis_container``
+hosting the first three, and ``recorder``) with ``--ros-args --params-file FILE -r
 __ns:=NAMESPACE``, prints each process's output lines prefixed with its name (and keeps them in
 ``DIR/<name>.log``), and stops all of them (SIGINT, then SIGKILL after the grace time, by PID)
 on Ctrl-C / SIGTERM or as soon as one of them exits. It takes an optional *job*, a function run
@@ -26,7 +27,7 @@ from friction_drive_axis.cli.common import (default_config_path, EXIT_FAILURE, E
                                             EXIT_OK, fail)
 from friction_drive_axis.core.config.params_file import load_params_file
 from friction_drive_axis.errors import AxisError
-from friction_drive_axis.interface import NODES
+from friction_drive_axis.interface import COMPOSED, CONTAINER, NODES
 
 PROG = 'bringup'
 #: (label, executable) of the processes, in start order
@@ -168,10 +169,21 @@ def make_env(localhost: bool, domain_id: Optional[int], log_dir: Path,
 
 
 def node_list(args: Any) -> List[Tuple[str, str]]:
-    """Return the (label, executable) pairs to start."""
+    """Return the (label, executable) pairs to start (``--compose``: the container first)."""
     skip = {'sequencer'} if args.no_sequencer else set()
     skip |= set() if args.record else {'recorder'}
-    return [(n.label, n.executable) for n in NODES if n.label not in skip]
+    entries = [(n.label, n.executable) for n in NODES if n.label not in skip]
+    if getattr(args, 'compose', False):
+        entries = [(CONTAINER.label, CONTAINER.executable)] + [
+            e for e in entries if e[0] not in COMPOSED]
+    return entries
+
+
+def node_ros_args(args: Any, label: str) -> List[str]:
+    """Return the extra ROS arguments of one process (the container without the sequencer)."""
+    if label == CONTAINER.label and args.no_sequencer:
+        return ['-p', f'{CONTAINER.node}:sequencer:=false']
+    return []
 
 
 def bring_up(args: Any, job: Optional[Job] = None,
@@ -226,7 +238,7 @@ def bring_up(args: Any, job: Optional[Job] = None,
     code = EXIT_OK
     try:
         for name, executable in nodes:
-            group.start(name, executable)
+            group.start(name, executable, node_ros_args(args, name))
         result: List[int] = []
         worker = None
         if job is not None:

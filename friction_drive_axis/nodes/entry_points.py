@@ -40,3 +40,8 @@ def step_sequencer() -> int:
 def recorder() -> int:
     """Run the ``mcap_recorder`` node."""
     return _run('friction_drive_axis.nodes.recorder.node')
+
+
+def axis_container() -> int:
+    """Run driver, controller and step sequencer in one process (``axis_container``)."""
+    return _run('friction_drive_axis.nodes.container')

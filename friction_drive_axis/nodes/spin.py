@@ -68,7 +68,7 @@ def spin_events(node: Node) -> None:
         executor.shutdown()
 
 
-def run_node(factory: Callable[[], Node], spin: Callable[[Node], None]) -> None:
+def run_node(factory: Callable[[], Node], spin: Callable[[Node], None]) -> int:
     """
     Build a node after ``rclpy.init``, spin it, and always destroy it and shut the context down.
 
@@ -76,6 +76,8 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None]) -> None:
 
     :param factory: builds the node.
     :param spin: spins it until it should stop, shutting its executors down before it returns.
+    :returns: 1 when the node says it ``failed`` (e.g. its servo loop ended with an error),
+        else 0.
     """
     node = None
     try:
@@ -87,6 +89,7 @@ def run_node(factory: Callable[[], Node], spin: Callable[[Node], None]) -> None:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return 1 if getattr(node, 'failed', False) else 0
 
 
 def spin_node(factory: Callable[[], Node], args: Optional[list] = None) -> int:
@@ -99,7 +102,7 @@ def spin_node(factory: Callable[[], Node], args: Optional[list] = None) -> int:
 
     :param factory: builds the node (after ``rclpy.init``).
     :param args: command-line arguments (``sys.argv`` when None).
-    :returns: process exit code (0).
+    :returns: process exit code (0; 1 when the node failed, see :func:`run_node`).
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -107,8 +110,7 @@ def spin_node(factory: Callable[[], Node], args: Optional[list] = None) -> int:
         if stop_flag.STOP:  # asked to stop during start-up
             rclpy.try_shutdown()
             return 0
-        run_node(factory, spin_events)
+        return run_node(factory, spin_events)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    return 0

@@ -12,12 +12,20 @@ Thin glue around :class:`~friction_drive_axis.nodes.controller.control_loop.Cont
 * services ``~/set_imc`` (SetBool; sets the ``imc.enabled`` parameter) and ``~/reset``
   (Trigger: bumpless, reference := measured position, set-point queue cleared);
 * parameters: the shared section (fixed at start-up) and the controller section (live:
-  validated by the core's rules, applied at the next sample boundary).
+  validated by the core's rules, applied at the next sample boundary; ``realtime.*`` fixed).
+
+In realtime the samples do not go through the executor: joint_states is a subscription the
+servo path takes from itself (:mod:`friction_drive_axis.nodes.realtime`). In a process of its
+own the controller waits for each sample on a servo thread of its own under its
+``realtime.*`` options; built with ``composed=True`` (the ``axis_container``) the container's
+servo thread calls :meth:`AxisControllerNode.servo_poll` right after the driver's cycle.
+Everything else stays on the executor; one lock keeps the threads out of the loop together.
 """
 
 import sys
+import threading
 import time
-from typing import Sequence
+from typing import List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
@@ -27,13 +35,16 @@ from friction_drive_axis.errors import AxisError
 from friction_drive_axis.interface import (CONTROLLER_NODE, CONTROLLER_STATE,
                                            CONTROLLER_STATE_FIELDS, DIAGNOSTICS, ENABLED,
                                            JOINT_COMMAND, JOINT_STATES, SETPOINT)
-from friction_drive_axis.nodes import messages
+from friction_drive_axis.nodes import messages, stop_flag
 from friction_drive_axis.nodes.controller.control_loop import ControlLoop
 from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS, RECORD_QOS,
                                            SETPOINT_QOS)
+from friction_drive_axis.nodes.realtime.servo_process import ServoProcess
+from friction_drive_axis.nodes.realtime.take_only import SampleWait, TakeOnlySubscription
 from friction_drive_axis.nodes.spin import spin_node
 from friction_drive_axis.timebase import s_to_ns
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -45,16 +56,33 @@ from std_srvs.srv import SetBool, Trigger
 DIAGNOSTICS_PERIOD_S = 1.0
 #: the stale check runs this many times per stale_timeout_s
 STALE_CHECKS = 5
+#: controller parameters fixed at start-up (applied to the process when it starts)
+FIXED_PREFIX = 'realtime.'
 
 
 class AxisControllerNode(Node):
     """The ``axis_controller`` node: PID + IMC over joint_states -> joint_command."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, composed: bool = False, **kwargs) -> None:
+        """
+        Build the node; in realtime in a process of its own, start its servo thread.
+
+        :param composed: in the ``axis_container``: the container calls :meth:`servo_poll`
+            and applies the process's real-time options.
+        """
         super().__init__(CONTROLLER_NODE, **kwargs)
+        #: serialises the servo path and every executor callback that touches the loop
+        self._lock = threading.Lock()
+        self.composed = composed
+        self.servo: Optional[ServoProcess] = None
+        self._own_servo = False
+        self._waiter: Optional[SampleWait] = None
+        self._states: Optional[TakeOnlySubscription] = None
+        self.failed = False
         # parameters
         self.params = NodeConfig(self, ControllerConfig, check_controller)
         self.add_on_set_parameters_callback(refuse_shared_changes)
+        self.add_on_set_parameters_callback(_refuse_realtime_changes)
         self.params.on_change(self._on_config)
         shared: SharedConfig = self.params.shared
         config: ControllerConfig = self.params.section
@@ -73,7 +101,11 @@ class AxisControllerNode(Node):
         # subscriptions (enabled first: the executor then takes it before a state sample)
         self.create_subscription(Bool, ENABLED, self._on_enabled, ENABLED_QOS)
         self.create_subscription(JointState, SETPOINT, self._on_setpoint, SETPOINT_QOS)
-        self.create_subscription(JointState, JOINT_STATES, self._on_state, LOOP_QOS, raw=True)
+        if shared.clock_mode == 'lockstep':
+            self.create_subscription(JointState, JOINT_STATES, self._on_state, LOOP_QOS,
+                                     raw=True)
+        else:  # taken by the servo path (servo_poll)
+            self._states = TakeOnlySubscription(self, JointState, JOINT_STATES, LOOP_QOS)
         # services
         self.create_service(SetBool, '~/set_imc', self._on_set_imc)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -83,6 +115,54 @@ class AxisControllerNode(Node):
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         self.get_logger().info(f'{shared.clock_mode} at {shared.rate_hz:g} Hz; '
                                f'{self.loop.ctrl!r}')
+        if self._states is not None and not composed:
+            self._start_servo(config)
+
+    # -- the realtime sample path --------------------------------------------------------------
+    def _start_servo(self, config: ControllerConfig) -> None:
+        """Start this process's servo thread: wait for each sample, answer it at once."""
+        waiter = self._waiter = SampleWait(self, self._states)
+
+        def wait() -> int:
+            waiter.wait()
+            return time.monotonic_ns()
+        log = self.get_logger()
+        servo = ServoProcess(config.realtime, wait, [('controller', self.servo_poll)],
+                             log.info, log.warning, self.servo_failed, wake=waiter.wake)
+        if config.realtime.gc == 'freeze':
+            self.create_timer(config.realtime.gc_period_s, servo.collect_garbage,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.attach_servo(servo, own=True)
+        servo.start()
+
+    def attach_servo(self, servo: ServoProcess, own: bool = False) -> None:
+        """Report ``servo`` (the container's, or this node's own) with the diagnostics."""
+        self.servo = servo
+        self._own_servo = own
+
+    def servo_failed(self, err: BaseException) -> None:
+        """Stop the process: the servo loop ended with ``err`` (called from the servo thread)."""
+        self.failed = True
+        self.get_logger().fatal(f'the servo loop failed, stopping: {err!r}')
+        stop_flag.request()
+
+    def servo_poll(self, now_s: float = 0.0) -> None:
+        """Take every joint_states sample that arrived and answer each, in order (realtime)."""
+        take = self._states.take
+        got = take()
+        while got is not None:
+            self._on_state(got[0])
+            got = take()
+
+    def destroy_node(self) -> None:
+        """Stop this node's servo thread and destroy what the servo path took from."""
+        if self._own_servo and self.servo is not None:
+            self.servo.stop()
+        if self._waiter is not None:
+            self._waiter.destroy()
+        if self._states is not None:
+            self._states.destroy()
+        super().destroy_node()
 
     # -- callbacks -----------------------------------------------------------------------------
     def _publish_answer(self, stamp_ns: int, force_n: float, values: Sequence[float]) -> None:
@@ -96,14 +176,16 @@ class AxisControllerNode(Node):
             state = self._state_decoder(data)
         except AxisError:
             state = None
-        if state is None or not state.position:
-            self.loop.counters['bad_samples'] += 1
-            return
-        self.loop.on_sample(state.stamp_ns, state.position[0], time.monotonic(),
-                            state.effort[0] if state.effort else None)
+        with self._lock:
+            if state is None or not state.position:
+                self.loop.counters['bad_samples'] += 1
+                return
+            self.loop.on_sample(state.stamp_ns, state.position[0], time.monotonic(),
+                                state.effort[0] if state.effort else None)
 
     def _on_enabled(self, msg: Bool) -> None:
-        self.loop.on_enabled(msg.data)
+        with self._lock:
+            self.loop.on_enabled(msg.data)
 
     def _on_setpoint(self, msg: JointState) -> None:
         try:
@@ -114,22 +196,27 @@ class AxisControllerNode(Node):
             return
         lo, hi = self.shared.position_min_m, self.shared.position_max_m
         if not lo <= target <= hi:
-            self.loop.counters['rejected_setpoints'] += 1
+            with self._lock:
+                self.loop.counters['rejected_setpoints'] += 1
             self.get_logger().warning(f'set-point rejected: target {target!r} m outside the '
                                       f'travel limits [{lo!r}, {hi!r}] m')
             return
-        if not self.loop.on_setpoint(stamp_ns, target, max_v, max_a):
+        with self._lock:
+            on_time = self.loop.on_setpoint(stamp_ns, target, max_v, max_a)
+            computed_ns = self.loop.schedule.now_ns
+        if not on_time:
             self.get_logger().warning(
-                f'late set-point: effective {stamp_ns} ns, already computed '
-                f'{self.loop.schedule.now_ns} ns'
+                f'late set-point: effective {stamp_ns} ns, already computed {computed_ns} ns'
                 + (' (a fault in lockstep)' if self.loop.lockstep else ''))
 
     def _on_stale_timer(self) -> None:
         self._recorded = self._record_pub.get_subscription_count() > 0
-        self.loop.record_state = self._recorded
         loop = self.loop
-        was = loop.stale
-        if loop.check_stale(time.monotonic()) and not was:
+        with self._lock:
+            loop.record_state = self._recorded
+            was = loop.stale
+            stale = loop.check_stale(time.monotonic())
+        if stale and not was:
             self.get_logger().warning(
                 f'stale feedback: no joint_states for {loop.config.stale_timeout_s:g} s; '
                 'frozen until samples resume')
@@ -144,7 +231,8 @@ class AxisControllerNode(Node):
         return response
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
-        self.loop.request_reset()
+        with self._lock:
+            self.loop.request_reset()
         response.success = True
         response.message = ('reset at the next sample: reference := measured position, '
                             'held force kept, set-point queue cleared')
@@ -152,7 +240,8 @@ class AxisControllerNode(Node):
 
     # -- parameters ----------------------------------------------------------------------------
     def _on_config(self, shared: SharedConfig, config: ControllerConfig) -> None:
-        self.loop.reconfigure(config)
+        with self._lock:
+            self.loop.reconfigure(config)
         period = config.stale_timeout_s / STALE_CHECKS
         if self._stale_timer.timer_period_ns != s_to_ns(period):
             self._stale_timer.timer_period_ns = s_to_ns(period)
@@ -160,6 +249,11 @@ class AxisControllerNode(Node):
     # -- diagnostics ---------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         loop = self.loop
+        with self._lock:
+            values = list(loop.diagnostic_values())
+        values.append(('composed', str(self.composed)))
+        if self.servo is not None:
+            values += self.servo.diagnostic_values()
         c = loop.counters
         if loop.late_fault:
             level, message = 'error', f'late set-point(s) in lockstep: {c["late_setpoints"]}'
@@ -173,7 +267,17 @@ class AxisControllerNode(Node):
             level, message = 'ok', 'controlling'
         self._diag_pub.publish(messages.diagnostic_array(
             self.get_clock().now().nanoseconds, self.get_fully_qualified_name(), 'pid_imc',
-            level, message, loop.diagnostic_values()))
+            level, message, values))
+
+
+def _refuse_realtime_changes(params: List[Parameter]) -> SetParametersResult:
+    """Refuse a live change of ``realtime.*`` (applied to the process at start-up)."""
+    fixed = [p.name for p in params if p.name.startswith(FIXED_PREFIX)]
+    if fixed:
+        return SetParametersResult(
+            successful=False, reason=f'{", ".join(fixed)}: fixed at start-up (the process\'s '
+            'scheduling); restart the controller to change it')
+    return SetParametersResult(successful=True)
 
 
 def main(args=None) -> int:

@@ -10,12 +10,14 @@ still count; the exact maximum is kept separately.
 
 from collections import OrderedDict
 import math
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 #: a cycle is late when its period exceeds this multiple of the nominal period
 LATE_FACTOR = 1.5
+#: ... and very late beyond this one (two or more cycles lost)
+VERY_LATE_FACTOR = 3.0
 
 
 class Histogram:
@@ -30,6 +32,7 @@ class Histogram:
         if not resolution_s > 0.0 or not range_s > resolution_s:
             raise ValueError('need 0 < resolution_s < range_s')
         self.resolution_s = resolution_s
+        self.range_s = range_s
         self._bins = int(math.ceil(range_s / resolution_s))
         self._counts = np.zeros(self._bins + 1, dtype=np.int64)
         self._inv = 1.0 / resolution_s
@@ -95,10 +98,12 @@ class LoopTiming:
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
         self.late_threshold_s = LATE_FACTOR * period_s
+        self.very_late_threshold_s = VERY_LATE_FACTOR * period_s
         self.total = Histogram()
         self.window = Histogram()
         self.cycles = 0
         self.late = 0
+        self.very_late = 0
         self.window_late = 0
         self._last_s: Optional[float] = None
 
@@ -106,7 +111,7 @@ class LoopTiming:
         """Forget everything, including the last cycle time."""
         self.total.reset()
         self.window.reset()
-        self.cycles = self.late = self.window_late = 0
+        self.cycles = self.late = self.very_late = self.window_late = 0
         self._last_s = None
 
     def restart(self) -> None:
@@ -125,6 +130,8 @@ class LoopTiming:
         if period > self.late_threshold_s:
             self.late += 1
             self.window_late += 1
+            if period > self.very_late_threshold_s:
+                self.very_late += 1
         return period
 
     @property
@@ -135,19 +142,37 @@ class LoopTiming:
 
     def summary(self, hist: Optional[Histogram] = None, late: Optional[int] = None
                 ) -> Dict[str, float]:
-        """Return period p50/p99/p99.9/max [s], count and late count of ``hist`` (total)."""
+        """
+        Return period p50/p99/p99.9/max [s], count and late count of ``hist`` (total).
+
+        The total adds ``late_3t``: periods longer than :data:`VERY_LATE_FACTOR` periods.
+        """
+        total = hist is None
         hist = self.total if hist is None else hist
         late = self.late if late is None else late
         p50, p99, p999 = hist.percentiles((50.0, 99.0, 99.9))
-        return {'period_p50_s': p50, 'period_p99_s': p99, 'period_p999_s': p999,
-                'period_max_s': hist.max_s, 'periods': hist.count, 'late': late}
+        out = {'period_p50_s': p50, 'period_p99_s': p99, 'period_p999_s': p999,
+               'period_max_s': hist.max_s, 'periods': hist.count, 'late': late}
+        if total:
+            out['late_3t'] = self.very_late
+        return out
 
     def take_window(self) -> Dict[str, float]:
         """Return the window's summary and start a new window."""
-        out = self.summary(self.window, self.window_late)
-        self.window.reset()
+        hist, late = self.swap_window()
+        return self.summary(hist, late)
+
+    def swap_window(self) -> Tuple[Histogram, int]:
+        """
+        Start a new window; return the old one's histogram and late count.
+
+        O(1) (a fresh histogram): a loop thread holds its lock only for the swap while another
+        thread summarises the old window (:meth:`summary`).
+        """
+        old, late = self.window, self.window_late
+        self.window = Histogram(old.resolution_s, old.range_s)
         self.window_late = 0
-        return out
+        return old, late
 
 
 class CommandLatency:
@@ -196,6 +221,10 @@ class CommandLatency:
 
     def take_window(self) -> Dict[str, float]:
         """Return the window's summary and start a new window."""
-        out = self.summary(self.window)
-        self.window.reset()
-        return out
+        return self.summary(self.swap_window())
+
+    def swap_window(self) -> Histogram:
+        """Start a new window; return the old one's histogram (see LoopTiming.swap_window)."""
+        old = self.window
+        self.window = Histogram(old.resolution_s, old.range_s)
+        return old

@@ -16,6 +16,14 @@ between them). Topics, services and clock modes are documented in the README; in
   reason by a backend without one. A backend that cannot open ends the process with one
   sentence and exit code 1.
 
+In realtime the loop runs on a servo thread at absolute deadlines (:mod:`friction_drive_axis.
+nodes.realtime`): at each deadline it takes every command that arrived from a ``joint_command``
+subscription no executor waits on, then runs the servo cycle; services, parameters, the 100 Hz
+housekeeping and ``/diagnostics`` stay on the executor thread, and one lock keeps the two
+threads out of the loop at the same time. In a process of its own the driver applies its
+``realtime.*`` options; built with ``composed=True`` (the ``axis_container``) it leaves the
+servo thread and the scheduling to the container, which calls :meth:`AxisDriverNode.servo_cycle`.
+
 In lockstep the first tick waits until the loop partners are matched - the controller's
 joint_command publisher, a subscriber of ``enabled``, ``start_subscribers`` joint_states
 subscribers (the controller, plus a recorder or a test that must see t = 0) and every discovered
@@ -26,10 +34,10 @@ that started earlier can take one Fast DDS announcement period, ~3 s: without
 ``start_subscribers`` an earlier reader could miss the first ticks.)
 """
 
-import math
 import sys
+import threading
 import time
-from typing import List, Tuple
+from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
@@ -40,12 +48,16 @@ from friction_drive_axis.hardware.backend import Feedback
 from friction_drive_axis.hardware.registry import make_backend
 from friction_drive_axis.interface import (CLOCK, DIAGNOSTICS, DRIVER_NODE, ENABLED, JOINT_COMMAND,
                                            JOINT_STATES, SIM_TRUE_STATE)
-from friction_drive_axis.nodes import messages
+from friction_drive_axis.nodes import messages, stop_flag
 from friction_drive_axis.nodes.closing import ClosingNode
+from friction_drive_axis.nodes.driver.diagnostics import DriverDiagnostics, TakenStatus
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
 from friction_drive_axis.nodes.parameters import NodeConfig
 from friction_drive_axis.nodes.qos import (CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS,
                                            TRUE_STATE_QOS)
+from friction_drive_axis.nodes.realtime.deadlines import Deadlines
+from friction_drive_axis.nodes.realtime.servo_process import ServoProcess
+from friction_drive_axis.nodes.realtime.take_only import TakeOnlySubscription
 from friction_drive_axis.nodes.spin import spin_node
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -63,16 +75,26 @@ DISCOVERY_SETTLE_S = 0.3
 LIVE_PARAMETERS = ('watchdog_timeout_s', 'force_limit_n', 'diagnostics_period_s', 'sim.fault')
 #: the parameter that injects a fault into a simulated device
 FAULT_PARAMETER = 'sim.fault'
-#: loop counters always present in the diagnostics
-LOOP_COUNTERS = ('commands', 'late_commands', 'stale_commands', 'ignored_commands',
-                 'bad_commands', 'republished', 'backend_errors')
 
 
 class AxisDriverNode(ClosingNode):
     """The ``axis_driver`` node: one axis backend, ticked in lockstep or in real time."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, composed: bool = False, **kwargs) -> None:
+        """
+        Build the node; in realtime in a process of its own, start its servo thread.
+
+        :param composed: in the ``axis_container``: the container runs :meth:`servo_cycle`
+            and applies the process's real-time options.
+        """
         super().__init__(DRIVER_NODE, **kwargs)
+        #: serialises the servo thread's cycle and every executor callback that touches the loop
+        self._lock = threading.Lock()
+        self.composed = composed
+        #: the servo loop that runs :meth:`servo_cycle` (its own, or the container's)
+        self.servo: Optional[ServoProcess] = None
+        self._own_servo = False
+        self.failed = False
         # parameters
         self.params = NodeConfig(self, DriverConfig, check_driver)
         self._fixed = set(self.params.parameter_values()) - set(LIVE_PARAMETERS)
@@ -92,7 +114,10 @@ class AxisDriverNode(ClosingNode):
         self.add_on_set_parameters_callback(self._check_fault)
         self.add_post_set_parameters_callback(self._inject_fault)
         self.backend.open()
-        self.loop = ServoLoop(self.backend, self.lockstep, self._now_ns, self._publish_state,
+        # realtime stamps: the node clock is the system clock unless use_sim_time (read once)
+        stamp = (self._now_ns if self.lockstep or self.get_parameter('use_sim_time').value
+                 else time.time_ns)
+        self.loop = ServoLoop(self.backend, self.lockstep, stamp, self._publish_state,
                               self._publish_enabled)
         self._state_codec = cdr.JointStateEncoder([shared.joint_name])
         self._settled_since = None
@@ -100,8 +125,8 @@ class AxisDriverNode(ClosingNode):
         self._clock_listeners = False
         self._truth_listeners = False
         self._next_diag_s = time.monotonic() + self._diag_period_s
-        self._diag_tick = 0
-        self._diag_s = time.monotonic()
+        self._diagnostics = DriverDiagnostics(self.loop, self.backend, shared.clock_mode,
+                                              shared.rate_hz, time.monotonic())
         # publishers
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
         self._enabled_pub = self.create_publisher(Bool, ENABLED, ENABLED_QOS)
@@ -110,27 +135,87 @@ class AxisDriverNode(ClosingNode):
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._truth_pub = (self.create_publisher(JointState, SIM_TRUE_STATE, TRUE_STATE_QOS)
                            if self.backend.publishes_truth else None)
-        # subscriptions
-        self._command_sub = self.create_subscription(JointState, JOINT_COMMAND,
-                                                     self._on_command, LOOP_QOS, raw=True)
+        # subscriptions (realtime: taken by the servo thread at each deadline)
+        if self.lockstep:
+            self._command_sub = self.create_subscription(JointState, JOINT_COMMAND,
+                                                         self._on_command, LOOP_QOS, raw=True)
+        else:
+            self._command_sub = TakeOnlySubscription(self, JointState, JOINT_COMMAND, LOOP_QOS)
         # services
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
         self.create_service(Trigger, '~/set_zero', self._on_set_zero)
-        # timers (steady clock: wall time that never jumps)
-        self._servo_timer = self.create_timer(shared.dt_s, self._on_servo_timer,
-                                              clock=self._steady, autostart=False)
-        self._watchdog_timer = self.create_timer(shared.dt_s, self._on_fine_watchdog,
-                                                 clock=self._steady, autostart=False)
+        # timers (steady clock: wall time that never jumps); lockstep: the free-run timer and
+        # the fine watchdog (in realtime every servo cycle checks the watchdog)
+        if self.lockstep:
+            self._servo_timer = self.create_timer(shared.dt_s, self._on_servo_timer,
+                                                  clock=self._steady, autostart=False)
+            self._watchdog_timer = self.create_timer(shared.dt_s, self._on_fine_watchdog,
+                                                     clock=self._steady, autostart=False)
         self.create_timer(HOUSEKEEPING_S, self._on_housekeeping, clock=self._steady)
         self.get_logger().info(
             f'{self.backend.name} backend, {shared.clock_mode} at {shared.rate_hz:g} Hz, '
             f'watchdog {config.watchdog_timeout_s:g} s'
             + (f', true state on {self._truth_pub.topic_name}' if self._truth_pub else '')
-            + (', waiting for the controller' if self.lockstep else ''))
+            + (', waiting for the controller' if self.lockstep else
+               f', commands played out {_periods(shared.command_delay)} after their state'))
         if not self.lockstep:
             self._start()
+            if not composed:
+                self._start_servo(config)
+
+    # -- the realtime servo loop ---------------------------------------------------------------
+    def _start_servo(self, config: DriverConfig) -> None:
+        """Start this process's servo thread at absolute deadlines, under ``realtime.*``."""
+        deadlines = Deadlines(self.shared.period_ns)
+        log = self.get_logger()
+        servo = ServoProcess(config.realtime, deadlines.wait, [('driver', self.servo_cycle)],
+                             log.info, log.warning, self.servo_failed, deadlines=deadlines)
+        if config.realtime.gc == 'freeze':
+            self.create_timer(config.realtime.gc_period_s, servo.collect_garbage,
+                              clock=self._steady)
+        self.attach_servo(servo, own=True)
+        servo.start()
+
+    def attach_servo(self, servo: ServoProcess, own: bool = False) -> None:
+        """Report ``servo`` (the container's, or this node's own) with the diagnostics."""
+        self.servo = servo
+        self._own_servo = own
+
+    def servo_failed(self, err: BaseException) -> None:
+        """Stop the process: the servo loop ended with ``err`` (called from the servo thread)."""
+        self.failed = True
+        self.get_logger().fatal(f'the servo loop failed, stopping: {err!r}')
+        stop_flag.request()
+
+    def servo_cycle(self, now_s: float) -> None:
+        """
+        One realtime servo cycle at the deadline ``now_s`` (monotonic, from the servo thread).
+
+        Every command that arrived since the last deadline goes to the loop first (their
+        arrival time is the middleware's reception stamp), then the cycle: read, publish the
+        state, write the force the playout picks.
+        """
+        take = self._command_sub.take
+        with self._lock:
+            got = take()
+            while got is not None:
+                self._take_command(got, now_s)
+                got = take()
+            self.loop.cycle(now_s)
+
+    def _take_command(self, got, now_s: float) -> None:
+        data, info = got
+        try:
+            stamp_ns, force_n = cdr.decode_first(data, 2)
+        except AxisError:
+            force_n = None
+        if force_n is None:
+            self.loop.counters['bad_commands'] += 1
+            return
+        waited_s = (time.time_ns() - info['received_timestamp']) * 1e-9
+        self.loop.command(stamp_ns, force_n, now_s - waited_s if waited_s > 0.0 else now_s)
 
     # -- clock and publishing ------------------------------------------------------------------
     def _now_ns(self) -> int:
@@ -155,7 +240,9 @@ class AxisDriverNode(ClosingNode):
                                'output disabled')
 
     def _update_timers(self) -> None:
-        """Run the servo timer exactly when the loop needs it."""
+        """Run the servo timer exactly when the loop needs it (lockstep; realtime: no timer)."""
+        if not self.lockstep:
+            return
         needed = self.loop.timer_needed
         if needed and self._servo_timer.is_canceled():
             self._servo_timer.reset()
@@ -181,26 +268,32 @@ class AxisDriverNode(ClosingNode):
 
     # -- callbacks -----------------------------------------------------------------------------
     def _on_servo_timer(self) -> None:
-        now = time.monotonic()
-        self.loop.cycle(now)
-        if not self.lockstep and now >= self._next_diag_s:
-            self._publish_diagnostics(now)
-        self._update_timers()
+        with self._lock:
+            self.loop.cycle(time.monotonic())
+            self._update_timers()
 
     def _on_command(self, data: bytes) -> None:
         try:
             stamp_ns, force_n = cdr.decode_first(data, 2)
         except AxisError:
             force_n = None
-        if force_n is None:
-            self.loop.counters['bad_commands'] += 1
-            return
-        self.loop.command(stamp_ns, force_n, time.monotonic())
-        if self.lockstep and self.loop.waiting is False:
-            self._update_timers()
+        with self._lock:
+            if force_n is None:
+                self.loop.counters['bad_commands'] += 1
+                return
+            self.loop.command(stamp_ns, force_n, time.monotonic())
+            if self.loop.waiting is False:
+                self._update_timers()
 
     def _on_housekeeping(self) -> None:
         now = time.monotonic()
+        with self._lock:
+            self._housekeeping(now)
+            taken = self._diagnostics.take(now) if now >= self._next_diag_s else None
+        if taken is not None:  # built outside the lock: the servo thread runs on meanwhile
+            self._publish_diagnostics(taken)
+
+    def _housekeeping(self, now: float) -> None:
         loop = self.loop
         self._clock_listeners = (self._clock_pub is not None
                                  and self._clock_pub.get_subscription_count() > 0)
@@ -216,54 +309,56 @@ class AxisDriverNode(ClosingNode):
                 self._settled_since = None
             return
         deadline = loop.watchdog_deadline_s
-        if deadline is not None and deadline - now < 2.0 * HOUSEKEEPING_S:
+        if self.lockstep and deadline is not None and deadline - now < 2.0 * HOUSEKEEPING_S:
             if not self._fine_active:  # check every servo period near the deadline
                 self._fine_active = True
                 self._watchdog_timer.reset()
         loop.check_watchdog(now)
         if loop.republish_due(now):
             loop.republish(now)
-        if (self.lockstep or self._servo_timer.is_canceled()) and now >= self._next_diag_s:
-            self._publish_diagnostics(now)
         self._update_timers()
 
     def _on_fine_watchdog(self) -> None:
         now = time.monotonic()
-        loop = self.loop
-        loop.check_watchdog(now)
-        deadline = loop.watchdog_deadline_s
-        if deadline is None or deadline - now >= 2.0 * HOUSEKEEPING_S:
-            self._fine_active = False
-            self._watchdog_timer.cancel()
-        self._update_timers()
+        with self._lock:
+            loop = self.loop
+            loop.check_watchdog(now)
+            deadline = loop.watchdog_deadline_s
+            if deadline is None or deadline - now >= 2.0 * HOUSEKEEPING_S:
+                self._fine_active = False
+                self._watchdog_timer.cancel()
+            self._update_timers()
 
-    # -- services ------------------------------------------------------------------------------
+    # -- services (under the loop's lock: the servo thread runs meanwhile) -------------------
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
         now = time.monotonic()
-        try:
-            if request.data:
-                changed = self.loop.enable(now)
-                response.message = 'enabled' if changed else 'already enabled'
-            else:
-                self.loop.disable(now)
-                response.message = 'disabled'
-            response.success = True
-        except AxisError as err:
-            response.success = False
-            response.message = f'refused: {err}'
-        self._update_timers()
+        with self._lock:
+            try:
+                if request.data:
+                    changed = self.loop.enable(now)
+                    response.message = 'enabled' if changed else 'already enabled'
+                else:
+                    self.loop.disable(now)
+                    response.message = 'disabled'
+                response.success = True
+            except AxisError as err:
+                response.success = False
+                response.message = f'refused: {err}'
+            self._update_timers()
         return response
 
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response):
-        self.loop.estop(time.monotonic())
-        self._update_timers()
+        with self._lock:
+            self.loop.estop(time.monotonic())
+            self._update_timers()
         response.success = True
         response.message = 'estop: output zero, fault latched (call ~/reset_fault, ~/enable)'
         return response
 
     def _on_reset_fault(self, request: Trigger.Request, response: Trigger.Response):
-        fault = self.loop.reset_fault(time.monotonic())
-        self._update_timers()
+        with self._lock:
+            fault = self.loop.reset_fault(time.monotonic())
+            self._update_timers()
         response.success = True
         response.message = (f'fault {fault!r} cleared; output disabled until ~/enable' if fault
                             else 'no fault latched')
@@ -271,7 +366,8 @@ class AxisDriverNode(ClosingNode):
 
     def _on_set_zero(self, request: Trigger.Request, response: Trigger.Response):
         try:
-            offset = self.loop.set_zero()
+            with self._lock:
+                offset = self.loop.set_zero()
             response.success = True
             response.message = f'encoder zero set; zero offset {offset!r} m'
         except AxisError as err:
@@ -300,68 +396,44 @@ class AxisDriverNode(ClosingNode):
     def _inject_fault(self, params: List[Parameter]) -> None:
         for p in params:
             if p.name == FAULT_PARAMETER:
-                self.backend.inject_fault(*split_fault(p.value))
+                with self._lock:
+                    self.backend.inject_fault(*split_fault(p.value))
                 self.get_logger().warning(f'injected into the simulated device: {p.value!r}')
 
     def _on_config(self, shared: SharedConfig, config: DriverConfig) -> None:
         backend = self.backend
-        backend.watchdog_timeout_s = config.watchdog_timeout_s
-        backend.force_limit_n = min(config.force_limit_n, backend.dac.force_max_n)
+        with self._lock:
+            backend.watchdog_timeout_s = config.watchdog_timeout_s
+            backend.force_limit_n = min(config.force_limit_n, backend.dac.force_max_n)
         self._diag_period_s = config.diagnostics_period_s
 
     # -- diagnostics ---------------------------------------------------------------------------
-    def diagnostic_values(self, now_s: float) -> List[Tuple[str, str]]:
-        """Return the key/values of the driver's diagnostics status (window since the last)."""
-        loop = self.loop
-        elapsed = now_s - self._diag_s
-        rate = (loop.tick - self._diag_tick) / elapsed if elapsed > 0.0 else math.nan
-        self._diag_s, self._diag_tick = now_s, loop.tick
-        values = [('clock_mode', self.shared.clock_mode), ('rate_hz', repr(self.shared.rate_hz)),
-                  ('started', str(loop.started)), ('waiting', str(loop.waiting)),
-                  ('ticks', str(loop.tick)), ('loop_rate_hz', repr(rate))]
-        window = loop.timing.take_window()
-        values += [(k, repr(v)) for k, v in window.items()]
-        values += [('total.' + k, repr(v)) for k, v in loop.timing.summary().items()]
-        values += [(k, repr(v)) for k, v in loop.latency.take_window().items()]
-        values += [('total.' + k, repr(v)) for k, v in loop.latency.summary().items()]
-        values += [('fault', self.backend.fault or ''),
-                   ('fault_monotonic_s', repr(loop.fault_at_s)),
-                   ('watchdog_trips', str(self.backend.counters['watchdog_trips'])),
-                   ('watchdog_timeout_s', repr(self.backend.watchdog_timeout_s)),
-                   ('watchdog_overrun_s', repr(loop.watchdog_overrun_s)),
-                   ('watchdog_overrun_max_s', repr(loop.watchdog_overrun_max_s))]
-        values += [(k, str(loop.counters[k])) for k in LOOP_COUNTERS]
-        values.append(('unmatched_commands', str(loop.latency.unmatched)))
-        values.append(('last_backend_error', loop.last_backend_error))
-        fb = loop.last_feedback
-        if fb is not None:
-            values += [('position_m', repr(fb.position_m)),
-                       ('applied_force_n', repr(fb.applied_force_n))]
-        values += [('backend.' + k, v) for k, v in self.backend.diagnostics().items()]
-        return values
-
-    def _publish_diagnostics(self, now_s: float) -> None:
-        self._next_diag_s = now_s + self._diag_period_s
-        backend = self.backend
-        if backend.fault:
-            level, message = 'error', f'fault latched: {backend.fault}'
-        elif not self.loop.started:
-            level, message = 'warn', 'waiting for the loop partners (lockstep tick 0)'
-        elif backend.enabled:
-            level, message = 'ok', 'enabled'
-        else:
-            level, message = 'ok', 'disabled'
+    def _publish_diagnostics(self, taken: TakenStatus) -> None:
+        self._next_diag_s = taken.now_s + self._diag_period_s
+        values = self._diagnostics.values(taken)
+        values.append(('composed', str(self.composed)))
+        if self.servo is not None:
+            values += self.servo.diagnostic_values()
         self._diag_pub.publish(messages.diagnostic_array(
-            self._now_ns(), self.get_fully_qualified_name(), backend.name, level, message,
-            self.diagnostic_values(now_s)))
+            self._now_ns(), self.get_fully_qualified_name(), self.backend.name, taken.level,
+            taken.message, values))
 
     def close(self) -> None:
-        """Zero the output and close the backend (before the node is destroyed)."""
-        self.backend.close()
+        """Stop this node's servo thread, zero the output and close the backend."""
+        if self._own_servo and self.servo is not None:
+            self.servo.stop()
+        with self._lock:
+            self.backend.close()
+        if not self.lockstep:
+            self._command_sub.destroy()
+
+
+def _periods(n: int) -> str:
+    return f'{n} period' + ('' if n == 1 else 's')
 
 
 def main(args=None) -> int:
-    """Run the driver until SIGINT/SIGTERM (exit code 1 when the backend cannot start)."""
+    """Run the driver until SIGINT/SIGTERM (exit code 1: the backend or the servo loop failed)."""
     try:
         return spin_node(AxisDriverNode, args)
     except BackendError as err:

@@ -14,11 +14,15 @@ Clock modes:
   applied and sim time keeps running at about real time (the axis holds position). A state that
   got no answer for :data:`REPUBLISH_S` is published again (:meth:`republish`), so a controller
   that (re)starts late still picks the loop up.
-* **realtime** - the wall timer calls :meth:`cycle` at the servo rate: read, publish the state
-  stamped with the node clock, write the latest accepted command (held). A command answers the
-  state whose stamp it carries; commands answering states from before the last enable are
-  ignored, and the held command is zeroed on every enable change, so a stale command never
-  acts after a re-enable.
+* **realtime** - the servo thread calls :meth:`cycle` at each deadline, after handing in every
+  command that arrived (:meth:`command`): read, publish the state stamped with the node clock,
+  write the force the command playout (:class:`~friction_drive_axis.core.control.playout.
+  CommandPlayout`) picks: the answer to the state published ``command_delay_samples`` cycles
+  earlier, a later one paid back when it arrives. A command answers the state whose stamp it
+  carries; commands answering states from before the last enable are ignored, one that answers
+  a state too old to act any more is dropped (``too_late_commands``, it does not feed the
+  watchdog), and the playout is reset on every enable change, so a stale command never acts
+  after a re-enable.
 
 Leaving the travel limits (``position_min_m`` .. ``position_max_m``, machine coordinates: the
 encoder reading plus the ``~/set_zero`` offset) while enabled trips a
@@ -36,6 +40,7 @@ from collections import Counter
 import math
 from typing import Callable, Optional
 
+from friction_drive_axis.core.control.playout import CommandPlayout
 from friction_drive_axis.errors import BackendError, BackendStateError
 from friction_drive_axis.hardware.backend import AxisBackend, Feedback
 from friction_drive_axis.nodes.driver.loop_timing import CommandLatency, LoopTiming
@@ -77,7 +82,9 @@ class ServoLoop:
         self.tick = 0
         #: stamp of the state published last
         self.pending_ns: Optional[int] = None
-        #: realtime: the command applied every cycle until a newer one arrives [N]
+        #: realtime: which command acts over each period (None in lockstep)
+        self.playout = None if lockstep else CommandPlayout(backend.shared.command_delay)
+        #: realtime: the force written for the current period [N]
         self.held_n = 0.0
         self.last_command_s: Optional[float] = None
         self.last_publish_s: Optional[float] = None
@@ -119,8 +126,10 @@ class ServoLoop:
             self._sync(now_s)
             self.waiting = self._publish_tick(now_s) and self.enabled
         else:
+            force = self.playout.force(self.backend.force_limit_n) if self.enabled else 0.0
             self._publish_tick(now_s)
-            self._write(self.held_n if self.enabled else 0.0, now_s)
+            self.held_n = force if self.enabled else 0.0
+            self._write(self.held_n, now_s)
             self.tick += 1
             self._sync(now_s)
 
@@ -128,8 +137,8 @@ class ServoLoop:
         """
         Take the command answering the state stamped ``stamp_ns``.
 
-        :returns: True when it was applied (lockstep) or accepted as the held command
-            (realtime); False when ignored (not started, disabled, a duplicate or stale answer).
+        :returns: True when it was applied (lockstep) or handed to the playout (realtime);
+            False when ignored (not started, disabled, a duplicate, stale or too late).
         """
         if not self.started:
             return False
@@ -156,7 +165,10 @@ class ServoLoop:
             # answers a state older than the watchdog timeout: proof of a backlog, not of life
             self.counters['stale_commands'] += 1
             return False
-        self.held_n = force_n
+        if not self.playout.received(stamp_ns, force_n):
+            # answers a state too old to act: it cannot keep the output alive either
+            self.counters['too_late_commands'] += 1
+            return False
         self._feed(now_s - latency)
         return True
 
@@ -271,6 +283,8 @@ class ServoLoop:
             self.counters['travel_trips'] += 1
             self._sync(now_s)
         t_ns = self.tick * self.period_ns if self.lockstep else self._stamp_ns()
+        if self.playout is not None:
+            self.playout.sent(t_ns)
         self.pending_ns = t_ns
         self.last_publish_s = now_s
         self._last_fb = fb
@@ -285,6 +299,8 @@ class ServoLoop:
             return
         self.enabled = enabled
         self.held_n = 0.0
+        if self.playout is not None:
+            self.playout.reset()
         self.timing.restart()
         if not enabled:
             if self.backend.fault is not None:

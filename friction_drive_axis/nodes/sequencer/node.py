@@ -350,13 +350,27 @@ def _spin_services(executor: MultiThreadedExecutor, node: Node, failed: List[boo
         raise
 
 
-def _spin(node: StepSequencerNode, failed: List[bool]) -> None:
-    """Spin the services in a second thread and the companion node here; stop both after."""
+def spin_services(node: StepSequencerNode, failed: List[bool]
+                  ) -> Tuple[MultiThreadedExecutor, threading.Thread]:
+    """
+    Spin the node itself (services, parameters, timers) on its executor in a thread of its own.
+
+    The caller spins ``node.feed`` (this process's main thread, or the axis_container's
+    executor) and shuts the returned executor down at the end, then joins the thread.
+
+    :param failed: gets an element when a callback raised (the process must end with 1).
+    """
     services = MultiThreadedExecutor(num_threads=SERVICE_THREADS)
     services.add_node(node)
     thread = threading.Thread(target=_spin_services, args=(services, node, failed),
                               name='services', daemon=True)
     thread.start()
+    return services, thread
+
+
+def _spin(node: StepSequencerNode, failed: List[bool]) -> None:
+    """Spin the services in a second thread and the companion node here; stop both after."""
+    services, thread = spin_services(node, failed)
     try:
         spin_events(node.feed)
     finally:
