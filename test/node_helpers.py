@@ -243,8 +243,8 @@ class LockstepRun:
 
 
 def start_lockstep_run(graph, config: AxisConfig, plan: StepPlan, params_name: str,
-                       topics: Sequence[str] = ('joint_states', 'joint_command')
-                       ) -> LockstepRun:
+                       topics: Sequence[str] = ('joint_states', 'joint_command'),
+                       composed: bool = False) -> LockstepRun:
     """
     Simulate ``plan`` offline, then start it on the graph the sequencer's way.
 
@@ -253,12 +253,19 @@ def start_lockstep_run(graph, config: AxisConfig, plan: StepPlan, params_name: s
     lockstep, with ``driver.start_subscribers`` counting this client, they see t = 0).
 
     :param params_name: the parameters file written into the graph's work folder.
+    :param composed: driver and controller in one ``axis_container`` process (started before
+        the recorders subscribe: its driver waits for them, ``start_subscribers``).
     """
     sim = simulate(config, plan)
     params = write_config(config, graph.work_dir / params_name)
     client = graph.client()
     diagnostics = Diagnostics(client)
     publish_plan(client, f'{NS}/setpoint', plan)
+    if composed:
+        recorders = {t: Recorder(client, JointState, f'{NS}/{t}') for t in topics}
+        container = graph.spawn('axis_container', params, namespace=NS)
+        return LockstepRun(sim, config.shared.period_ns, client, diagnostics, container,
+                           container, recorders)
     controller = graph.spawn('controller', params, namespace=NS)
     diagnostics.wait(f'{NS}/axis_controller',
                      lambda v: v['setpoints_pending'] == str(len(plan.steps)), 30.0)

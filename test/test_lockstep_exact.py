@@ -6,7 +6,10 @@ set-points the test publishes as the sequencer does (reliable, keep-all, transie
 stamped with its effective time) to a running controller before the driver starts. Every
 joint_states, joint_command, controller_state and ``~/sim/true_state`` sample of the plan's
 duration is compared with the offline simulation with ``np.array_equal``: any difference in the
-last bit fails.
+last bit fails. The same plan runs twice: driver and controller as separate processes, then as
+the same nodes in one ``axis_container`` (with the sequencer) - the two runs and ``simulate`` are
+equal bit for bit, and this test's recorders, in another process, see every sample of the
+composed loop.
 """
 
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
@@ -18,10 +21,23 @@ import pytest
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
-def test_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
+def test_lockstep_runs_separate_and_composed_equal_simulation_bit_for_bit(ros_graph):
+    separate = _run_and_check(ros_graph, composed=False)
+    separate_ticks = separate.tick_arrays()
+    for proc in (separate.controller, separate.driver):
+        ros_graph.stop(proc)
+    for recorder in separate.recorders.values():  # no stale reader on the composed run
+        separate.client.node.destroy_subscription(recorder.sub)
+    composed = _run_and_check(ros_graph, composed=True)
+    for a, b in zip(separate_ticks, composed.tick_arrays()):
+        assert np.array_equal(a, b)
+
+
+def _run_and_check(ros_graph, composed: bool) -> nh.LockstepRun:
     config = nh.axis_config({
         'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
-        'driver.start_subscribers': 2,  # the controller and this test see t = 0
+        # the controller, this test (and the container's sequencer) see t = 0
+        'driver.start_subscribers': 3 if composed else 2,
         # the wall-clock watchdog is not under test here: a loaded CI machine can stall a
         # process for more than the default 0.1 s, which would (correctly) fault the axis
         'driver.watchdog_timeout_s': 5.0,
@@ -31,7 +47,7 @@ def test_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
     plan = make_plan(step_sizes('reverse', 25e-9, 3), 0.3, start_s=0.1)
     run = nh.start_lockstep_run(ros_graph, config, plan, 'exact.yaml',
                                 ('joint_states', 'joint_command', 'controller_state',
-                                 SIM_TRUE_STATE_IN_NAMESPACE))
+                                 SIM_TRUE_STATE_IN_NAMESPACE), composed=composed)
     sim, client, controller, driver = run.sim, run.client, run.controller, run.driver
     states, commands, records, truth = run.recorders.values()
     ticks = sim.ticks
@@ -72,6 +88,7 @@ def test_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
     # the steps really happened: the run is not a trivial hold
     assert np.ptp(sim.target_m) == pytest.approx(25e-9)
     assert abs(np.mean(y[-200:]) - plan.steps[-1].target_m) < 5e-9
+    return run
 
 
 def _first(a: np.ndarray, b: np.ndarray) -> int:
