@@ -72,8 +72,11 @@ def test_realtime_pid_imc_resolves_25nm_steps_and_holds_every_20ms_mean(ros_grap
         target = float(diagnostics.wait(CONTROLLER, lambda v: True, 5.0,
                                         since=time.monotonic())['target_m'])
         states = nh.Recorder(client, JointState, f'{nh.NS}/joint_states')
-        client.spin_until(lambda: len(states) > 0, 10.0)
-        nh.spin_for(client, REST_S)
+        assert client.spin_until(lambda: len(states) > 0, 10.0)
+        first_ns = states.last_stamp_ns()
+        # until the samples span REST_S (this process may lag behind on a loaded machine)
+        assert client.spin_until(lambda: states.last_stamp_ns() - first_ns > REST_S * 1e9,
+                                 REST_S + 60.0)
         stamps, y = states.column('position')
         values = diagnostics.wait(DRIVER, lambda v: True, 5.0, since=time.monotonic())
     finally:
@@ -81,7 +84,7 @@ def test_realtime_pid_imc_resolves_25nm_steps_and_holds_every_20ms_mean(ros_grap
     assert enabled[-1] and values['fault'] == '', logs
     t = (stamps - stamps[0]) * 1e-9
     rest = t < REST_S
-    assert t[rest][-1] > REST_S - 0.1 and rest.sum() > 0.5 * REST_S * config.shared.rate_hz
+    assert rest.sum() > 0.5 * REST_S * config.shared.rate_hz  # the loop ran (most cycles)
     bins = np.floor(t[rest] / BIN_S).astype(int)
     means = np.bincount(bins, y[rest]) / np.maximum(np.bincount(bins), 1)
     means = means[np.bincount(bins) > 0]
