@@ -22,7 +22,9 @@ topics (timing from the driver's ``total.*`` diagnostics, which restart at the e
 cycle of every process from ``/proc``, split by thread: the servo parts from the servo
 thread's own accounting), then the rest phase: this process subscribes joint_states, the
 driver is disabled and enabled again, and the measured position gives the largest 20 ms mean
-away from the target in the 2 s after the enable and the std / peak-to-peak at rest after that.
+away from the target in the 2 s after the enable and the std / peak-to-peak at rest after that
+(a re-enable refused because a fault latched in the run is counted in ``faults``, with the
+watchdog trips).
 The lockstep figure at rest (the goal's reference) is ``simulate`` of the same rest. Variants
 run back to back, rotated per repeat (a slow stretch of a shared machine hits each about
 equally); the table holds the medians, and each row the 1-minute load average at its start.
@@ -229,8 +231,11 @@ class Bench:
         nh.spin_for(client, 0.3)
         first = len(states)
         t_en = time.time_ns()  # stamps are the driver's system clock
-        assert nh.set_bool(client, f'{DRIVER}/enable', True).success
+        reply = nh.set_bool(client, f'{DRIVER}/enable', True)
         t_en = (t_en + time.time_ns()) // 2
+        if not reply.success:  # a fault latched during the run (the old code's watchdog)
+            print(f'  (re-enable refused: {reply.message})', flush=True)
+            return {'refused': 1.0}
         target = float(diagnostics.wait(CONTROLLER, lambda v: v['driver_enabled'] == 'True',
                                         10.0, since=time.monotonic())['target_m'])
         span_ns = s_to_ns(self.args.rest_seconds)
@@ -248,7 +253,7 @@ class Bench:
         means = (np.bincount(bins, y[window]) / np.maximum(counts, 1))[counts > 0]
         rest = y[(t >= ENABLE_WINDOW_S) & (t < self.args.rest_seconds)]
         return {'std_nm': float(np.std(rest)) * 1e9, 'pp_nm': float(np.ptp(rest)) * 1e9,
-                'en20_nm': float(np.max(np.abs(means - target))) * 1e9}
+                'en20_nm': float(np.max(np.abs(means - target))) * 1e9, 'refused': 0.0}
 
 
 def lockstep_rest_std_nm(config: AxisConfig, rest_s: float) -> float:
@@ -267,7 +272,7 @@ COLUMNS = (('load', 'load', '{:.1f}'), ('cycles_per_s', 'cycles/s', '{:.0f}'),
            ('lat99_ms', 'cmd lat p99 ms', '{:.3f}'),
            ('cmd_late_pct', 'cmds >= 2 late', '{:.2f} %'), ('cpu', 'CPU/cycle us', '{}'),
            ('std_nm', 'rest std nm', '{:.2f}'), ('pp_nm', 'rest p-p nm', '{:.0f}'),
-           ('en20_nm', 'enable 20 ms max nm', '{:.1f}'))
+           ('en20_nm', 'enable 20 ms max nm', '{:.1f}'), ('faults', 'faults', '{}'))
 
 
 def median(runs: List[Dict[str, float]], key: str) -> float:
@@ -293,6 +298,11 @@ def row(variant: str, runs: List[Dict[str, float]]) -> str:
     for key, _, fmt in COLUMNS:
         if key == 'cpu':
             cells.append(cpu_text(variant, runs))
+            continue
+        if key == 'faults':  # watchdog trips in the loop; runs whose re-enable was refused
+            trips = sum(int(r.get('watchdog_trips', 0)) for r in runs)
+            refused = sum(int(r.get('refused', 0)) for r in runs)
+            cells.append(f'{trips} trips, {refused}/{len(runs)} refused')
             continue
         value = median(runs, key)
         cells.append('–' if value != value else fmt.format(value))
