@@ -8,8 +8,6 @@ driver plays the commands out ``command_delay_samples`` = 2 periods late and pay
 back).
 """
 
-import math
-
 from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
 from friction_drive_axis.core.simulation.closed_loop import LateCommands
 from friction_drive_axis.core.simulation.study import delay_removed_fraction, run_case
@@ -22,27 +20,6 @@ DWELL_S = 1.0
 PLAN = make_plan(step_sizes('reverse', 25e-9, 6), DWELL_S, start_s=0.2)
 #: the issue's delay model: 30 % of the commands two periods late, 5 % three
 LATE = (0.3, 0.05)
-
-
-def jitter_at_rest_m(t_s, x_m, step_time_s, next_step_s):
-    """
-    Return the RMS of the true position about its quadratic trend over the dwell's 2nd half.
-
-    LOCAL STAND-IN (issue 14 brings the one definition, ``core.steps.rest.jitter_at_rest_m``,
-    with this signature): replace this function by that import once it is on main.
-    """
-    begin = step_time_s + 0.5 * (next_step_s - step_time_s)
-    i, j = np.searchsorted(t_s, [begin - 1e-12, next_step_s - 1e-12])
-    t, x = t_s[i:j], x_m[i:j] - x_m[i]
-    residual = x - np.polynomial.Polynomial.fit(t, x, 2)(t)
-    return math.sqrt(float(np.mean(residual * residual)))
-
-
-def true_jitter_m(case) -> float:
-    """Return the median over the plan's steps of the true jitter at rest."""
-    r = case.result
-    return float(np.median([jitter_at_rest_m(r.t_s, r.x_true_m, s.time_s, s.time_s + DWELL_S)
-                            for s in PLAN.steps]))
 
 
 @pytest.fixture(scope='module')
@@ -66,5 +43,8 @@ def test_pid_imc_with_late_commands_stays_stable_and_keeps_its_gain(config, seed
     assert imc.summary['resolved_fraction'] == 1.0, imc.summary
     targets = np.array([s.target_m for s in PLAN.steps])
     assert np.max(np.abs(imc.result.y_m)) < np.max(np.abs(targets)) + 50e-9
-    assert true_jitter_m(imc) <= 1.3 * true_jitter_m(on_time)
-    assert delay_removed_fraction(pid, imc) >= 0.90
+    # the metrics' one definition (core.steps.rest.jitter_at_rest_m), median over the steps
+    jitter = 'median_true_jitter_rms_m'
+    assert imc.summary[jitter] <= 1.3 * on_time.summary[jitter], (imc.summary[jitter],
+                                                                  on_time.summary[jitter])
+    assert delay_removed_fraction(pid, imc) >= 0.90, delay_removed_fraction(pid, imc)
