@@ -23,8 +23,8 @@ cycle of every process from ``/proc``, split by thread: the servo parts from the
 thread's own accounting), then the rest phase: this process subscribes joint_states, the
 driver is disabled and enabled again, and the measured position gives the largest 20 ms mean
 away from the target in the 2 s after the enable and the std / peak-to-peak at rest after that
-(a re-enable refused because a fault latched in the run is counted in ``faults``, with the
-watchdog trips).
+(a re-enable refused because a fault latched in the run, and a joint_states stream that
+stopped after the re-enable, are counted in ``faults``, with the watchdog trips).
 The lockstep figure at rest (the goal's reference) is ``simulate`` of the same rest. Variants
 run back to back, rotated per repeat (a slow stretch of a shared machine hits each about
 equally); the table holds the medians, and each row the 1-minute load average at its start.
@@ -182,9 +182,10 @@ class Bench:
             out.update(self.cpu(variant, end, cpu0, cpu1, int(end['total.periods']) + 1))
             out.update(self.rest(client, diagnostics))
             dead = [k for k, p in procs.items() if p.poll() is not None]
-            if dead:
-                raise RuntimeError(f'{variant}: {dead} exited: '
-                                   + ''.join(graph.output(p)[-800:] for p in procs.values()))
+            if dead:  # counted in faults; the output says why
+                print(f'  ({variant}: {dead} exited: '
+                      + ''.join(graph.output(p)[-800:] for p in procs.values()) + ')', flush=True)
+                out['exited'] = 1.0
         return out
 
     @staticmethod
@@ -242,9 +243,9 @@ class Bench:
         # until the samples span the rest phase (this process may lag on a loaded machine)
         if not client.spin_until(lambda: states.last_stamp_ns() - t_en > span_ns,
                                  self.args.rest_seconds + 60.0):
-            raise RuntimeError(f'joint_states did not span the rest phase: {len(states)} '
-                               f'samples, the last {(states.last_stamp_ns() - t_en) * 1e-9:.3f} '
-                               's after the enable')
+            print(f'  (joint_states stopped: {len(states)} samples, the last '
+                  f'{(states.last_stamp_ns() - t_en) * 1e-9:.3f} s after the enable)', flush=True)
+            return {'stalled': 1.0}
         stamps, y = states.column('position', first)
         t = (stamps - t_en) * 1e-9
         window = (t >= 0.0) & (t < ENABLE_WINDOW_S)
@@ -302,7 +303,11 @@ def row(variant: str, runs: List[Dict[str, float]]) -> str:
         if key == 'faults':  # watchdog trips in the loop; runs whose re-enable was refused
             trips = sum(int(r.get('watchdog_trips', 0)) for r in runs)
             refused = sum(int(r.get('refused', 0)) for r in runs)
-            cells.append(f'{trips} trips, {refused}/{len(runs)} refused')
+            stalled = sum(int(r.get('stalled', 0)) for r in runs)
+            exited = sum(int(r.get('exited', 0)) for r in runs)
+            cells.append(f'{trips} trips, {refused}/{len(runs)} refused'
+                         + (f', {stalled}/{len(runs)} stalled' if stalled else '')
+                         + (f', {exited}/{len(runs)} exited' if exited else ''))
             continue
         value = median(runs, key)
         cells.append('–' if value != value else fmt.format(value))
