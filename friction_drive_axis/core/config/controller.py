@@ -67,13 +67,13 @@ class ProfileConfig(Section):
 class ControllerConfig(Section):
     """The PID + IMC controller node (``axis_controller``)."""
 
+    realtime: RealtimeConfig = section(RealtimeConfig)
     stale_timeout_s: float = param(0.05, 'Wall time without joint_states before the '
                                    'controller stops commanding', unit='s', low=1e-3,
                                    high=10.0)
     pid: PidConfig = section(PidConfig)
     imc: ImcConfig = section(ImcConfig)
     profile: ProfileConfig = section(ProfileConfig)
-    realtime: RealtimeConfig = section(RealtimeConfig)
 
 
 def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None:

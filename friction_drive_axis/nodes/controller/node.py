@@ -23,7 +23,6 @@ Everything else stays on the executor; one lock keeps the threads out of the loo
 """
 
 import sys
-import threading
 import time
 from typing import List, Optional, Sequence
 
@@ -35,11 +34,12 @@ from friction_drive_axis.errors import AxisError
 from friction_drive_axis.interface import (CONTROLLER_NODE, CONTROLLER_STATE,
                                            CONTROLLER_STATE_FIELDS, DIAGNOSTICS, ENABLED,
                                            JOINT_COMMAND, JOINT_STATES, SETPOINT)
-from friction_drive_axis.nodes import messages, stop_flag
+from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.controller.control_loop import ControlLoop
 from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS, RECORD_QOS,
                                            SETPOINT_QOS)
+from friction_drive_axis.nodes.realtime.servo_attachment import ServoAttachment
 from friction_drive_axis.nodes.realtime.servo_process import ServoProcess
 from friction_drive_axis.nodes.realtime.take_only import SampleWait, TakeOnlySubscription
 from friction_drive_axis.nodes.spin import spin_node
@@ -60,25 +60,23 @@ STALE_CHECKS = 5
 FIXED_PREFIX = 'realtime.'
 
 
-class AxisControllerNode(Node):
+class AxisControllerNode(ServoAttachment, Node):
     """The ``axis_controller`` node: PID + IMC over joint_states -> joint_command."""
 
     def __init__(self, composed: bool = False, **kwargs) -> None:
         """
-        Build the node; in realtime in a process of its own, start its servo thread.
+        Build the node: PID + IMC from its parameters.
 
-        :param composed: in the ``axis_container``: the container calls :meth:`servo_poll`
-            and applies the process's real-time options.
+        In realtime in a process of its own, a servo thread waits for each joint_states sample
+        and answers it at once; in the ``axis_container`` the container's servo thread calls
+        :meth:`servo_poll` right after the driver's cycle.
+
+        :param composed: run in the ``axis_container`` (its real-time options apply).
         """
-        super().__init__(CONTROLLER_NODE, **kwargs)
-        #: serialises the servo path and every executor callback that touches the loop
-        self._lock = threading.Lock()
-        self.composed = composed
-        self.servo: Optional[ServoProcess] = None
-        self._own_servo = False
         self._waiter: Optional[SampleWait] = None
         self._states: Optional[TakeOnlySubscription] = None
-        self.failed = False
+        self._init_servo_attachment(composed)
+        super().__init__(CONTROLLER_NODE, **kwargs)
         # parameters
         self.params = NodeConfig(self, ControllerConfig, check_controller)
         self.add_on_set_parameters_callback(refuse_shared_changes)
@@ -135,17 +133,6 @@ class AxisControllerNode(Node):
         self.attach_servo(servo, own=True)
         servo.start()
 
-    def attach_servo(self, servo: ServoProcess, own: bool = False) -> None:
-        """Report ``servo`` (the container's, or this node's own) with the diagnostics."""
-        self.servo = servo
-        self._own_servo = own
-
-    def servo_failed(self, err: BaseException) -> None:
-        """Stop the process: the servo loop ended with ``err`` (called from the servo thread)."""
-        self.failed = True
-        self.get_logger().fatal(f'the servo loop failed, stopping: {err!r}')
-        stop_flag.request()
-
     def servo_poll(self, now_s: float = 0.0) -> None:
         """Take every joint_states sample that arrived and answer each, in order (realtime)."""
         take = self._states.take
@@ -156,8 +143,7 @@ class AxisControllerNode(Node):
 
     def destroy_node(self) -> None:
         """Stop this node's servo thread and destroy what the servo path took from."""
-        if self._own_servo and self.servo is not None:
-            self.servo.stop()
+        self._stop_own_servo()
         if self._waiter is not None:
             self._waiter.destroy()
         if self._states is not None:

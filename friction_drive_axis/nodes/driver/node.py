@@ -35,9 +35,8 @@ that started earlier can take one Fast DDS announcement period, ~3 s: without
 """
 
 import sys
-import threading
 import time
-from typing import List, Optional
+from typing import List
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
@@ -48,7 +47,7 @@ from friction_drive_axis.hardware.backend import Feedback
 from friction_drive_axis.hardware.registry import make_backend
 from friction_drive_axis.interface import (CLOCK, DIAGNOSTICS, DRIVER_NODE, ENABLED, JOINT_COMMAND,
                                            JOINT_STATES, SIM_TRUE_STATE)
-from friction_drive_axis.nodes import messages, stop_flag
+from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
 from friction_drive_axis.nodes.driver.diagnostics import DriverDiagnostics, TakenStatus
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
@@ -56,6 +55,7 @@ from friction_drive_axis.nodes.parameters import NodeConfig
 from friction_drive_axis.nodes.qos import (CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS,
                                            TRUE_STATE_QOS)
 from friction_drive_axis.nodes.realtime.deadlines import Deadlines
+from friction_drive_axis.nodes.realtime.servo_attachment import ServoAttachment
 from friction_drive_axis.nodes.realtime.servo_process import ServoProcess
 from friction_drive_axis.nodes.realtime.take_only import TakeOnlySubscription
 from friction_drive_axis.nodes.spin import spin_node
@@ -77,7 +77,7 @@ LIVE_PARAMETERS = ('watchdog_timeout_s', 'force_limit_n', 'diagnostics_period_s'
 FAULT_PARAMETER = 'sim.fault'
 
 
-class AxisDriverNode(ClosingNode):
+class AxisDriverNode(ServoAttachment, ClosingNode):
     """The ``axis_driver`` node: one axis backend, ticked in lockstep or in real time."""
 
     def __init__(self, composed: bool = False, **kwargs) -> None:
@@ -87,14 +87,8 @@ class AxisDriverNode(ClosingNode):
         :param composed: in the ``axis_container``: the container runs :meth:`servo_cycle`
             and applies the process's real-time options.
         """
+        self._init_servo_attachment(composed)
         super().__init__(DRIVER_NODE, **kwargs)
-        #: serialises the servo thread's cycle and every executor callback that touches the loop
-        self._lock = threading.Lock()
-        self.composed = composed
-        #: the servo loop that runs :meth:`servo_cycle` (its own, or the container's)
-        self.servo: Optional[ServoProcess] = None
-        self._own_servo = False
-        self.failed = False
         # parameters
         self.params = NodeConfig(self, DriverConfig, check_driver)
         self._fixed = set(self.params.parameter_values()) - set(LIVE_PARAMETERS)
@@ -177,17 +171,6 @@ class AxisDriverNode(ClosingNode):
                               clock=self._steady)
         self.attach_servo(servo, own=True)
         servo.start()
-
-    def attach_servo(self, servo: ServoProcess, own: bool = False) -> None:
-        """Report ``servo`` (the container's, or this node's own) with the diagnostics."""
-        self.servo = servo
-        self._own_servo = own
-
-    def servo_failed(self, err: BaseException) -> None:
-        """Stop the process: the servo loop ended with ``err`` (called from the servo thread)."""
-        self.failed = True
-        self.get_logger().fatal(f'the servo loop failed, stopping: {err!r}')
-        stop_flag.request()
 
     def servo_cycle(self, now_s: float) -> None:
         """
@@ -420,8 +403,7 @@ class AxisDriverNode(ClosingNode):
 
     def close(self) -> None:
         """Stop this node's servo thread, zero the output and close the backend."""
-        if self._own_servo and self.servo is not None:
-            self.servo.stop()
+        self._stop_own_servo()
         with self._lock:
             self.backend.close()
         if not self.lockstep:
