@@ -1,9 +1,12 @@
 """
 Lockstep speed: ticks/s of driver + controller (+ the step sequencer, when installed).
 
-Usage: ``python bench/bench_lockstep.py [--windows 5] [--no-sequencer] [--no-true-state]``.
-Goal: >= 3.5 k ticks/s with driver + controller + sequencer. ``--no-true-state`` switches the
-sim driver's ``~/sim/true_state`` off (``publish_true_state``, on by default) to show its cost.
+Usage: ``python bench/bench_lockstep.py [--windows 5] [--no-sequencer] [--no-true-state]
+[--no-compose]``. Goal: >= 3.5 k ticks/s with driver + controller + sequencer. Each case runs as
+separate processes and then composed (the same nodes in one ``axis_container``, driver and
+controller on one executor thread), back to back in the same invocation. ``--no-true-state``
+switches the sim driver's ``~/sim/true_state`` off (``publish_true_state``, on by default) to
+show its cost.
 
 The rate is the driver's ``loop_rate_hz`` diagnostics (ticks per 1 s window; median over
 ``--windows`` windows after one warm-up window), so nothing is added to the per-tick path. Also
@@ -56,13 +59,14 @@ def measure(graph: RosGraph, diagnostics: nh.Diagnostics, procs: Dict[str, objec
     return out
 
 
-def run(with_sequencer: bool, windows: int, true_state: bool = True) -> Dict[str, float]:
-    """Start the graph, measure, stop it."""
+def run(with_sequencer: bool, windows: int, true_state: bool = True,
+        composed: bool = False) -> Dict[str, float]:
+    """Start the graph (separate processes, or one ``axis_container``), measure, stop it."""
     work = Path(tempfile.mkdtemp(prefix='bench_lockstep_'))
     try:
         config = with_overrides(load_params_file(config_path('axis_sim.yaml')), {
             'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
-            'driver.publish_true_state': true_state,
+            'driver.publish_true_state': true_state, 'container.sequencer': with_sequencer,
             # a wall-time stall of a shared machine must not fault the loop while measuring
             'driver.watchdog_timeout_s': 5.0})
         params = work / 'axis.yaml'
@@ -70,6 +74,9 @@ def run(with_sequencer: bool, windows: int, true_state: bool = True) -> Dict[str
         with RosGraph(work) as graph:
             client = graph.client()
             diagnostics = nh.Diagnostics(client)
+            if composed:
+                procs = {'container': graph.spawn('axis_container', params, namespace=NS)}
+                return measure(graph, diagnostics, procs, windows)
             procs = {'controller': graph.spawn('controller', params, namespace=NS),
                      'driver': graph.spawn('driver', params, namespace=NS)}
             if with_sequencer:
@@ -86,6 +93,8 @@ def main() -> int:
     parser.add_argument('--no-sequencer', action='store_true')
     parser.add_argument('--no-true-state', action='store_true',
                         help='driver.publish_true_state false (no ~/sim/true_state)')
+    parser.add_argument('--no-compose', action='store_true',
+                        help='separate processes only (no axis_container runs)')
     args = parser.parse_args()
     cases = [('driver + controller', False)]
     try:
@@ -94,12 +103,16 @@ def main() -> int:
             cases.append(('driver + controller + sequencer', True))
     except FileNotFoundError:
         print('(no step_sequencer executable: measuring driver + controller only)')
-    for label, with_sequencer in cases:
-        figures = run(with_sequencer, args.windows, not args.no_true_state)
+    layouts = [False] if args.no_compose else [False, True]
+    for (label, with_sequencer), composed in ((c, m) for c in cases for m in layouts):
+        figures = run(with_sequencer, args.windows, not args.no_true_state, composed)
+        label = ('axis_container: ' if composed else 'separate: ') + label
         cpu = ', '.join(f'{k.split(".", 1)[1]} {v:.0f}' for k, v in figures.items()
                         if k.startswith('cpu_us_per_tick.'))
         label += '' if args.no_true_state else ' (true state published)'
-        print(f'{label}: {figures["ticks_per_s"]:.0f} ticks/s (goal >= 3500); tick round trip '
+        load = Path('/proc/loadavg').read_text(encoding='ascii').split()[0]
+        print(f'(load {load}) {label}: {figures["ticks_per_s"]:.0f} ticks/s (goal >= 3500); '
+              'tick round trip '
               f'p50 {figures["rtt_p50_s"] * 1e3:.3f} ms, p99 {figures["rtt_p99_s"] * 1e3:.3f} '
               f'ms; CPU per tick [us]: {cpu}')
     return 0

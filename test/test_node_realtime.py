@@ -66,7 +66,9 @@ def test_realtime_pid_imc_resolves_25nm_steps_and_holds_every_20ms_mean(ros_grap
         replies = [nh.trigger(client, f'{SEQUENCER}/{name}')
                    for name in ('step_forward', 'step_reverse')]
         for reply in replies:  # (a skipped cycle is reported as a missing sample after it)
-            assert reply.success and re.search(r', resolved(,|$)', reply.message), reply.message
+            # success: in position and resolved (core.steps.report.StepReport.succeeded)
+            assert reply.success and re.search(r', resolved \(moved ', reply.message), (
+                reply.message)
         assert re.match(r'^\+25\.0 nm', replies[0].message), replies[0].message
         assert re.match(r'^-25\.0 nm', replies[1].message), replies[1].message
         target = float(diagnostics.wait(CONTROLLER, lambda v: True, 5.0,
