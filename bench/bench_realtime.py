@@ -20,8 +20,8 @@ Variants (driver + controller, ``clock_mode: realtime``, the shipped axis_sim.ya
 Each run: start, enable, ``--seconds`` of loop with nothing else subscribed to the per-tick
 topics (timing from the driver's ``total.*`` diagnostics, which restart at the enable; CPU per
 cycle of every process from ``/proc``, split by thread: the servo parts from the servo
-thread's own accounting), then the rest phase: this process subscribes joint_states, the
-driver is disabled and enabled again, and the measured position gives the largest 20 ms mean
+thread's own accounting), then the rest phase: the package's recorder (another process, as a
+user records a run) records joint_states, the driver is disabled and enabled again, and the measured position gives the largest 20 ms mean
 away from the target in the 2 s after the enable and the std / peak-to-peak at rest after that
 (a re-enable refused because a fault latched in the run, and a joint_states stream that
 stopped after the re-enable, are counted in ``faults``, with the watchdog trips).
@@ -31,6 +31,7 @@ equally); the table holds the medians, and each row the 1-minute load average at
 """
 
 import argparse
+import itertools
 import json
 import os
 from pathlib import Path
@@ -42,6 +43,8 @@ import tempfile
 import time
 from typing import Dict, List, Optional
 
+from friction_drive_axis import cdr
+from friction_drive_axis.bag.reader import BagReader
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
                                                          with_overrides)
@@ -50,7 +53,6 @@ from friction_drive_axis.core.steps.plans import PlannedStep, StepPlan
 from friction_drive_axis.share import config_path
 from friction_drive_axis.timebase import s_to_ns
 import numpy as np
-from sensor_msgs.msg import JointState
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'test'))
@@ -60,6 +62,7 @@ from ros_harness import RosGraph  # noqa: E402
 NS = nh.NS
 DRIVER = f'{NS}/axis_driver'
 CONTROLLER = f'{NS}/axis_controller'
+RECORDER = f'{NS}/mcap_recorder'
 #: the code before the realtime redesign (main before issue 12)
 BEFORE_REV = 'f4a41be591c8ea0999ab971b22c3d07d060f533d'
 VARIANTS = ('before', 'before_fifo', 'separate_normal', 'separate', 'composed_normal',
@@ -112,6 +115,7 @@ class Bench:
         self.args = args
         self.work = work
         self.before_tree: Optional[Path] = None
+        self._serial = itertools.count()
         base = load_params_file(config_path('axis_sim.yaml'))
         self.config = with_overrides(base, {
             'shared.clock_mode': 'realtime', 'driver.start_enabled': False,
@@ -171,7 +175,8 @@ class Bench:
             diagnostics.wait(CONTROLLER, lambda v: int(v['samples']) > 100, 60.0)
             nh.spin_for(client, 1.0)  # start-up work (gc, discovery) done
             start = diagnostics.wait(DRIVER, lambda v: True, 10.0, since=time.monotonic())
-            assert nh.set_bool(client, f'{DRIVER}/enable', True).success
+            reply = nh.set_bool(client, f'{DRIVER}/enable', True)
+            assert reply.success, reply.message
             t0 = time.monotonic()
             cpu0 = {k: thread_cpu(p.pid) for k, p in procs.items()}
             nh.spin_for(client, self.args.seconds)
@@ -180,7 +185,7 @@ class Bench:
             cpu1 = {k: thread_cpu(p.pid) for k, p in procs.items()}
             out.update(self.timing(start, end, t_end - t0))
             out.update(self.cpu(variant, end, cpu0, cpu1, int(end['total.periods']) + 1))
-            out.update(self.rest(client, diagnostics))
+            out.update(self.rest(graph, client, diagnostics, variant))
             dead = [k for k, p in procs.items() if p.poll() is not None]
             if dead:  # counted in faults; the output says why
                 print(f'  ({variant}: {dead} exited: '
@@ -224,37 +229,56 @@ class Bench:
                 out[f'cpu.servo.{part}'] = float(end[f'servo.cpu_us_per_cycle.{part}'])
         return out
 
-    def rest(self, client, diagnostics: nh.Diagnostics) -> Dict[str, float]:
-        """Disable, enable, record joint_states: the enable transient and the rest."""
-        states = nh.Recorder(client, JointState, f'{NS}/joint_states')
-        assert client.spin_until(lambda: len(states) > 100, 10.0)
-        assert nh.set_bool(client, f'{DRIVER}/enable', False).success
-        nh.spin_for(client, 0.3)
-        first = len(states)
-        t_en = time.time_ns()  # stamps are the driver's system clock
-        reply = nh.set_bool(client, f'{DRIVER}/enable', True)
-        t_en = (t_en + time.time_ns()) // 2
-        if not reply.success:  # a fault latched during the run (the old code's watchdog)
-            print(f'  (re-enable refused: {reply.message})', flush=True)
-            return {'refused': 1.0}
-        target = float(diagnostics.wait(CONTROLLER, lambda v: v['driver_enabled'] == 'True',
-                                        10.0, since=time.monotonic())['target_m'])
-        span_ns = s_to_ns(self.args.rest_seconds)
-        # until the samples span the rest phase (this process may lag on a loaded machine)
-        if not client.spin_until(lambda: states.last_stamp_ns() - t_en > span_ns,
-                                 self.args.rest_seconds + 60.0):
-            print(f'  (joint_states stopped: {len(states)} samples, the last '
-                  f'{(states.last_stamp_ns() - t_en) * 1e-9:.3f} s after the enable)', flush=True)
-            return {'stalled': 1.0}
-        stamps, y = states.column('position', first)
+    def rest(self, graph: RosGraph, client, diagnostics: nh.Diagnostics,
+             variant: str) -> Dict[str, float]:
+        """
+        Disable, enable, and record joint_states with the recorder in its own process.
+
+        The package's ``mcap_recorder`` (another process, as a user records a run): a client in
+        this process loses samples when the loop runs under SCHED_FIFO on a loaded machine.
+        """
+        bags = self.work / f'bags_{variant}_{next(self._serial)}'
+        params = self.work / f'{variant}_recorder.yaml'
+        dump_params_file(with_overrides(self.config, {
+            'recorder.output_dir': str(bags), 'recorder.topics': ('joint_states',)}), params)
+        recorder = graph.spawn('recorder', params, namespace=NS)
+        try:
+            diagnostics.wait(RECORDER, lambda v: int(v.get(f'count {NS}/joint_states', 0)) > 100,
+                             30.0)
+            assert nh.set_bool(client, f'{DRIVER}/enable', False).success
+            nh.spin_for(client, 0.3)
+            t_en = time.time_ns()  # stamps are the driver's system clock
+            reply = nh.set_bool(client, f'{DRIVER}/enable', True)
+            t_en = (t_en + time.time_ns()) // 2
+            if not reply.success:  # a fault latched during the run (the old code's watchdog)
+                print(f'  (re-enable refused: {reply.message})', flush=True)
+                return {'refused': 1.0}
+            target = float(diagnostics.wait(CONTROLLER,
+                                            lambda v: v['driver_enabled'] == 'True', 10.0,
+                                            since=time.monotonic())['target_m'])
+            nh.spin_for(client, self.args.rest_seconds + 0.5)
+        finally:
+            graph.stop(recorder)
+        (bag,) = [p for p in bags.iterdir() if p.is_dir()]
+        with BagReader(bag) as reader:
+            rows = [cdr.decode_first(data, 0)
+                    for _, _, _, data in reader.messages([f'{NS}/joint_states'])]
+        stamps = np.array([r[0] for r in rows], dtype=np.int64)
+        y = np.array([r[1] for r in rows], dtype=float)
         t = (stamps - t_en) * 1e-9
+        if t[-1] < self.args.rest_seconds - 0.1:
+            print(f'  (joint_states recorded up to {t[-1]:.3f} s after the enable)', flush=True)
+            return {'stalled': 1.0}
         window = (t >= 0.0) & (t < ENABLE_WINDOW_S)
         bins = np.floor(t[window] / MEAN_S).astype(int)
         counts = np.bincount(bins)
         means = (np.bincount(bins, y[window]) / np.maximum(counts, 1))[counts > 0]
-        rest = y[(t >= ENABLE_WINDOW_S) & (t < self.args.rest_seconds)]
+        at_rest = (t >= ENABLE_WINDOW_S) & (t < self.args.rest_seconds)
+        rest = y[at_rest]
+        expected = (self.args.rest_seconds - ENABLE_WINDOW_S) * self.config.shared.rate_hz
         return {'std_nm': float(np.std(rest)) * 1e9, 'pp_nm': float(np.ptp(rest)) * 1e9,
-                'en20_nm': float(np.max(np.abs(means - target))) * 1e9, 'refused': 0.0}
+                'en20_nm': float(np.max(np.abs(means - target))) * 1e9, 'refused': 0.0,
+                'rest_samples_pct': 100.0 * rest.size / expected}
 
 
 def lockstep_rest_std_nm(config: AxisConfig, rest_s: float) -> float:
