@@ -21,10 +21,12 @@ Each run: start, enable, ``--seconds`` of loop with nothing else subscribed to t
 topics (timing from the driver's ``total.*`` diagnostics, which restart at the enable; CPU per
 cycle of every process from ``/proc``, split by thread: the servo parts from the servo
 thread's own accounting), then the rest phase: the package's recorder (another process, as a
-user records a run) records joint_states, the driver is disabled and enabled again, and the measured position gives the largest 20 ms mean
-away from the target in the 2 s after the enable and the std / peak-to-peak at rest after that
-(a re-enable refused because a fault latched in the run, and a joint_states stream that
-stopped after the re-enable, are counted in ``faults``, with the watchdog trips).
+user records a run) records joint_states, the driver is disabled and enabled again, and the
+measured position gives the largest 20 ms mean away from the target in the 2 s after the
+enable and the std / peak-to-peak at rest after that (a re-enable refused because a fault
+latched in the run, and a recording that ends early, are counted in ``faults``, with the
+watchdog trips). "cmds >= 2 late": commands that reached the driver after the next cycle had
+started, of all it received.
 The lockstep figure at rest (the goal's reference) is ``simulate`` of the same rest. Variants
 run back to back, rotated per repeat (a slow stretch of a shared machine hits each about
 equally); the table holds the medians, and each row the 1-minute load average at its start.
@@ -36,6 +38,7 @@ import json
 import os
 from pathlib import Path
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -197,7 +200,11 @@ class Bench:
     def timing(start: dict, end: dict, wall_s: float) -> Dict[str, float]:
         """Return the loop figures from the driver's diagnostics at the enable and the end."""
         periods = int(end['total.periods'])
-        delta = {k: int(end[k]) - int(start[k]) for k in ('commands', 'late_commands')}
+        received = ('commands', 'stale_commands', 'too_late_commands', 'ignored_commands',
+                    'bad_commands')  # every command that reached the driver, used or not
+        delta = {k: int(end.get(k, 0)) - int(start.get(k, 0))  # (the old code: no too_late)
+                 for k in received + ('late_commands',)}
+        delta['received'] = sum(delta[k] for k in received)
         out = {'cycles_per_s': (periods + 1) / wall_s,
                'p50_ms': float(end['total.period_p50_s']) * 1e3,
                'p99_ms': float(end['total.period_p99_s']) * 1e3,
@@ -206,7 +213,7 @@ class Bench:
                'late15_pct': 100.0 * int(end['total.late']) / max(periods, 1),
                'lat50_ms': float(end['total.latency_p50_s']) * 1e3,
                'lat99_ms': float(end['total.latency_p99_s']) * 1e3,
-               'cmd_late_pct': 100.0 * delta['late_commands'] / max(delta['commands'], 1),
+               'cmd_late_pct': 100.0 * delta['late_commands'] / max(delta['received'], 1),
                'watchdog_trips': float(end['watchdog_trips'])}
         if 'total.late_3t' in end:  # not in the code before
             out['late3_pct'] = 100.0 * int(end['total.late_3t']) / max(periods, 1)
@@ -355,6 +362,8 @@ def main() -> int:
     unknown = set(variants) - set(VARIANTS)
     if unknown:
         parser.error(f'unknown variants {sorted(unknown)}; known: {", ".join(VARIANTS)}')
+    # SIGTERM ends the run like Ctrl-C: the graph's processes are stopped on the way out
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))
     work = Path(tempfile.mkdtemp(prefix='bench_realtime_'))
     results: Dict[str, List[Dict[str, float]]] = {v: [] for v in variants}
     print(f'load at start {loadavg():.2f}; {args.repeat} x {args.seconds:g} s per variant, '
