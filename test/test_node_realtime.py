@@ -5,12 +5,12 @@ Outcomes, not timing figures (those live in ``bench/bench_realtime.py``): in the
 ``axis_container`` (``bringup --compose``, the layout the README gives for realtime), 25 nm
 steps forward and reverse through the sequencer's services are resolved (the core's
 definition), and at rest for 10 s every 20 ms mean of the measured position stays within
-+-20 nm of the target. The test runs at normal priority (``realtime.priority: 0``): it holds on
-a loaded machine because one servo thread answers every command within its cycle and the loop
-skips late cycles instead of bursting, not because the host is real-time. (Separate processes
-at normal priority do not hold this on a loaded 2-core host: two processes and four
-middleware threads must each wake within the period; the benchmark shows them with and
-without the real-time options.)
++-20 nm of the target. It runs the shipped defaults, the container's ``realtime.*`` included
+(SCHED_FIFO 80 for the servo thread, 79 for the process's other threads, gc frozen): a test of
+what the scheduling options buy. At normal priority the same test fails beside two busy
+processes on this 2-core host (a stall of the servo thread of 0.1-0.7 s: hundreds of
+deadlines skipped, the step windows cut short). Where the OS refuses SCHED_FIFO the container
+warns and runs on at normal priority, and this test then needs a quiet machine.
 
 The scheduling options themselves: applied as asked when the OS allows it (root here), and
 when it refuses (the driver started without CAP_SYS_NICE / CAP_IPC_LOCK) one warning names
@@ -23,6 +23,8 @@ import shutil
 import time
 
 from friction_drive_axis.cli.processes import find_executable
+from friction_drive_axis.core.config.params_file import load_params_file
+from friction_drive_axis.share import config_path
 import node_helpers as nh
 import numpy as np
 import pytest
@@ -42,7 +44,7 @@ BOUND_M = 20e-9
 def _config(**overrides):
     return nh.axis_config({
         'shared.clock_mode': 'realtime', 'driver.start_enabled': False,
-        # stalls of a loaded machine at normal priority must not end the test: the watchdog
+        # a stall of a loaded machine must not end the test: the watchdog
         # and the stale timeout are tested elsewhere (test_node_watchdog.py)
         'driver.watchdog_timeout_s': 1.0, 'controller.stale_timeout_s': 0.5,
         'sequencer.settle_timeout_s': 3.0, **overrides})
@@ -50,7 +52,9 @@ def _config(**overrides):
 
 @pytest.mark.slow
 def test_realtime_pid_imc_resolves_25nm_steps_and_holds_every_20ms_mean(ros_graph):
-    config = _config()
+    shipped = load_params_file(config_path('axis_sim.yaml')).container.realtime
+    config = _config(**{'container.realtime.priority': shipped.priority})
+    assert config.container.realtime == shipped and shipped.priority > 0
     assert config.controller.imc.enabled and config.sequencer.step_size_m == 25e-9
     params = nh.write_config(config, ros_graph.work_dir / 'realtime.yaml')
     procs = [ros_graph.spawn('axis_container', params, namespace=nh.NS)]
