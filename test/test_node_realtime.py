@@ -22,8 +22,10 @@ import re
 import shutil
 import time
 
+from friction_drive_axis import cdr
+from friction_drive_axis.bag.reader import BagReader
 from friction_drive_axis.cli.processes import find_executable
-from friction_drive_axis.core.config.params_file import load_params_file
+from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
 from friction_drive_axis.share import config_path
 import node_helpers as nh
 import numpy as np
@@ -36,6 +38,7 @@ pytestmark = [pytest.mark.ros]
 DRIVER = f'{nh.NS}/axis_driver'
 CONTROLLER = f'{nh.NS}/axis_controller'
 SEQUENCER = f'{nh.NS}/step_sequencer'
+RECORDER = f'{nh.NS}/mcap_recorder'
 REST_S = 10.0
 BIN_S = 0.02
 BOUND_M = 20e-9
@@ -77,16 +80,27 @@ def test_realtime_pid_imc_resolves_25nm_steps_and_holds_every_20ms_mean(ros_grap
         assert re.match(r'^-25\.0 nm', replies[1].message), replies[1].message
         target = float(diagnostics.wait(CONTROLLER, lambda v: True, 5.0,
                                         since=time.monotonic())['target_m'])
-        states = nh.Recorder(client, JointState, f'{nh.NS}/joint_states')
-        assert client.spin_until(lambda: len(states) > 0, 10.0)
-        first_ns = states.last_stamp_ns()
-        # until the samples span REST_S (this process may lag behind on a loaded machine)
-        assert client.spin_until(lambda: states.last_stamp_ns() - first_ns > REST_S * 1e9,
-                                 REST_S + 60.0)
-        stamps, y = states.column('position')
+        # recorded by the package's recorder in its own process, as a user records a run (a
+        # client in this process falls behind a SCHED_FIFO loop on a loaded machine)
+        bags = ros_graph.work_dir / 'rest_bags'
+        rec_params = nh.write_config(with_overrides(config, {
+            'recorder.output_dir': str(bags), 'recorder.topics': ('joint_states',)}),
+            ros_graph.work_dir / 'rest_recorder.yaml')
+        procs.append(ros_graph.spawn('recorder', rec_params, namespace=nh.NS))
+        diagnostics.wait(RECORDER, lambda v: int(v.get(f'count {nh.NS}/joint_states', 0))
+                         > 100, 60.0)
+        nh.spin_for(client, REST_S + 0.5)
         values = diagnostics.wait(DRIVER, lambda v: True, 5.0, since=time.monotonic())
+        assert ros_graph.stop(procs[-1]) == 0
     finally:
         logs = ''.join(ros_graph.output(p)[-1500:] for p in procs)
+    (bag,) = [p for p in bags.iterdir() if p.is_dir()]
+    with BagReader(bag) as reader:
+        rows = [cdr.decode_first(data, 0)
+                for _, _, _, data in reader.messages([f'{nh.NS}/joint_states'])]
+    stamps = np.array([r[0] for r in rows], dtype=np.int64)
+    y = np.array([r[1] for r in rows], dtype=float)
+    assert (stamps[-1] - stamps[0]) * 1e-9 > REST_S, logs
     assert enabled[-1] and values['fault'] == '', logs
     t = (stamps - stamps[0]) * 1e-9
     rest = t < REST_S
