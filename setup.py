@@ -33,7 +33,8 @@ CONSOLE_SCRIPTS = [
 COMPILED_MODULES = ['core.plant.actuator', 'core.plant.encoder', 'core.plant.friction',
                     'core.plant.model', 'core.control.controller', 'core.control.filters',
                     'core.control.excitation', 'core.control.imc', 'core.control.pid',
-                    'core.control.reference',
+                    'core.control.reference', 'core.control.nominal', 'core.control.scheduled',
+                    'core.control.friction_comp',
                     'core.control.setpoints', 'core.simulation.closed_loop', 'timebase']
 
 

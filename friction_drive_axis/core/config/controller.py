@@ -51,6 +51,37 @@ class ImcConfig(Section):
     transport_delay_samples: int = param(-1, 'model_input command: samples between a command '
                                          'and its action; -1: 0 in lockstep, 1 in realtime',
                                          low=-1, high=8)
+    rest_cutoff_hz: float = param(0.0, 'Scheduled IMC: cut-off at rest; cutoff_hz is used '
+                                  'while a move is under way (0 = no scheduling)', unit='Hz',
+                                  low=0.0, high=1e5)
+    move_hold_s: float = param(0.15, 'Scheduled IMC: time after a target change during which '
+                               'the move cut-off is held', unit='s', low=0.0, high=10.0)
+    blend_up_s: float = param(0.002, 'Scheduled IMC: cross-fade time rest -> move', unit='s',
+                              low=0.0, high=1.0)
+    blend_down_s: float = param(0.05, 'Scheduled IMC: cross-fade time move -> rest', unit='s',
+                                low=0.0, high=1.0)
+
+
+@dataclass(frozen=True)
+class FrictionCompConfig(Section):
+    """The controller's own pre-rolling (Dahl) model: feed-forward and stiffness integrator."""
+
+    feedforward: bool = param(False, 'Add the Dahl force of the nominal trajectory (a noise-free '
+                              'copy of the PID loop on the rigid mass) to the command')
+    stiffness_n_per_m: float = param(2.0e6, 'Model sigma0 (configured or identified)',
+                                     unit='N/m', low=1.0, high=1e10)
+    rolling_resistance_n: float = param(2.0, 'Model F_r (configured or identified)', unit='N',
+                                        low=1e-6, high=1e4)
+    exponent: float = param(1.0, 'Model Dahl exponent n', low=0.1, high=5.0)
+    integral_gain_n_per_m_s: float = param(
+        0.0, 'Stiffness integrator on (nominal trajectory - measured position), scaled by the '
+        "model's small-signal stiffness: rejects loads using the pre-rolling spring as the "
+        'plant; needs imc.enabled false and the friction spring (0 = off)', unit='N/(m s)',
+        low=0.0, high=1e10)
+    scale_velocity_m_s: float = param(
+        1e-5, 'Stiffness integrator: model velocity above which its gain follows the stiffness '
+        'in the direction of motion (1 - F/F_r, 0 once rolling) instead of the at-rest mean '
+        '(1)', unit='m/s', low=1e-9, high=1.0)
 
 
 @dataclass(frozen=True)
@@ -74,6 +105,11 @@ class ControllerConfig(Section):
                                    high=10.0)
     pid: PidConfig = section(PidConfig)
     imc: ImcConfig = section(ImcConfig)
+    friction: FrictionCompConfig = section(FrictionCompConfig)
+    dac_noise_shaping: bool = param(False, 'First-order error feedback of the DAC quantisation '
+                                    '(the command carries the last quantisation error): moves '
+                                    "the DAC's error to high frequency, where the mass filters "
+                                    'it; one LSB is 0.46 nm on the pre-rolling spring at rest')
     profile: ProfileConfig = section(ProfileConfig)
 
 
@@ -82,12 +118,14 @@ def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None
     Cross-check the controller against the shared section.
 
     :raises ConfigurationError: an IMC cut-off at or above a quarter of the servo rate, a
-        back-calculation tracking time shorter than the servo period, or an excitation outside
-        the servo rate's band or the force range (:func:`check_excitation`).
+        back-calculation tracking time shorter than the servo period, an excitation outside
+        the servo rate's band or the force range (:func:`check_excitation`), or an inconsistent
+        quiet mode (:func:`check_quiet_modes`).
     """
     if controller.imc.cutoff_hz >= shared.rate_hz / 4.0:
         raise ConfigurationError('imc.cutoff_hz', controller.imc.cutoff_hz,
                                  f'< rate_hz / 4 = {shared.rate_hz / 4.0!r} Hz')
+    check_quiet_modes(shared, controller)
     pid = controller.pid
     if pid.anti_windup == 'back_calculation' and pid.tracking_time_s < shared.dt_s:
         # the integrator's tracking pole is 1 - dt / Tt: oscillating below dt, unstable < dt/2
@@ -96,8 +134,61 @@ def check_controller(shared: SharedConfig, controller: ControllerConfig) -> None
     check_excitation(shared, controller.excitation)
 
 
+def check_quiet_modes(shared: SharedConfig, controller: ControllerConfig) -> None:
+    """
+    Cross-check the scheduled IMC and the friction model's feed-forward and integrator.
+
+    :raises ConfigurationError: a rest cut-off at or above a quarter of the servo rate, a move
+        hold shorter than its blend, the stiffness integrator together with the IMC (which
+        cancels the pre-rolling spring the integrator uses as its plant), or an integrator gain
+        whose pole on that spring ``1 - k2 dt / sigma0`` passes 0.5.
+    """
+    imc = controller.imc
+    if imc.rest_cutoff_hz >= shared.rate_hz / 4.0:
+        raise ConfigurationError('imc.rest_cutoff_hz', imc.rest_cutoff_hz,
+                                 f'< rate_hz / 4 = {shared.rate_hz / 4.0!r} Hz')
+    if imc.rest_cutoff_hz > 0.0 and imc.move_hold_s < imc.blend_up_s:
+        raise ConfigurationError('imc.move_hold_s', imc.move_hold_s,
+                                 f'>= blend_up_s = {imc.blend_up_s!r} s')
+    fr = controller.friction
+    if fr.integral_gain_n_per_m_s > 0.0 and imc.enabled:
+        raise ConfigurationError('friction.integral_gain_n_per_m_s', fr.integral_gain_n_per_m_s,
+                                 '0.0 with imc.enabled (the IMC cancels the pre-rolling spring '
+                                 'the stiffness integrator needs as its plant)')
+    if fr.integral_gain_n_per_m_s * shared.dt_s > 0.5 * fr.stiffness_n_per_m:
+        raise ConfigurationError('friction.integral_gain_n_per_m_s', fr.integral_gain_n_per_m_s,
+                                 f'<= 0.5 stiffness_n_per_m / dt = '
+                                 f'{0.5 * fr.stiffness_n_per_m / shared.dt_s!r} N/(m s)')
+
+
 def transport_delay_samples(shared: SharedConfig, imc: ImcConfig) -> int:
     """Resolve ``imc.transport_delay_samples = -1`` from the clock mode."""
     if imc.transport_delay_samples >= 0:
         return imc.transport_delay_samples
     return 0 if shared.clock_mode == 'lockstep' else 1
+
+
+#: what each named controller mode sets on top of the configured controller (keys of the
+#: controller section, flat). Every mode names the switches (IMC, friction feed-forward,
+#: stiffness integrator, noise shaping), so switching between modes is one complete, validated
+#: change; the IMC cut-offs are set only by the modes that change them (so 'pid+imc' keeps the
+#: configured ones)
+_QUIET_OFF = {'imc.enabled': False, 'friction.feedforward': False,
+              'friction.integral_gain_n_per_m_s': 0.0, 'dac_noise_shaping': False}
+CONTROLLER_MODES = {
+    # PID alone
+    'pid': dict(_QUIET_OFF),
+    # the paper's IMC at 300 Hz
+    'pid+imc': {**_QUIET_OFF, 'imc.enabled': True},
+    # (1) IMC at 300 Hz for 150 ms after a target change, 40 Hz at rest, cross-faded
+    'pid+sched': {**_QUIET_OFF, 'imc.enabled': True, 'imc.rest_cutoff_hz': 40.0},
+    # (2) Dahl feed-forward on the nominal trajectory + IMC at 40 Hz on what it misses
+    'ff+dob': {**_QUIET_OFF, 'imc.enabled': True, 'imc.cutoff_hz': 40.0,
+               'friction.feedforward': True},
+    # (3) Dahl feed-forward + stiffness integrator, no observer
+    'ff+ki': {**_QUIET_OFF, 'friction.feedforward': True,
+              'friction.integral_gain_n_per_m_s': 2.0e8},
+    # (4) = (3) with a stronger integrator and DAC noise shaping: the shipped default
+    'pid+friction': {**_QUIET_OFF, 'friction.feedforward': True,
+                     'friction.integral_gain_n_per_m_s': 2.5e8, 'dac_noise_shaping': True},
+}

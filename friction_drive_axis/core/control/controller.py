@@ -28,10 +28,12 @@ from friction_drive_axis.core.config.controller import (check_controller, Contro
                                                         ProfileConfig, transport_delay_samples)
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.control.excitation import excitation_waveform, ExcitationPlayer
+from friction_drive_axis.core.control.friction_comp import FrictionCompensator, NoiseShaper
 from friction_drive_axis.core.control.imc import clamp, ImcCompensator, MEAN_TIME_S
 from friction_drive_axis.core.control.pid import Pid
 from friction_drive_axis.core.control.reference import ReferenceProfile
 from friction_drive_axis.core.plant.actuator import ForceDac
+from friction_drive_axis.errors import ConfigurationError
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,10 @@ class AxisController:
         self.pid = Pid(config.pid, self.dac.force_max_n)
         self.imc = ImcCompensator(config.imc, 1.0 / self.dt_s, shared.mass_eq_kg,
                                   transport_delay_samples(shared, config.imc))
+        #: the friction model's feed-forward and stiffness integrator (issue 18)
+        self.friction = FrictionCompensator(config, shared.mass_eq_kg, self.dt_s,
+                                            self.dac.force_max_n)
+        self.shaper = NoiseShaper(self.dac, config.dac_noise_shaping)
         self.profile = ReferenceProfile(config.profile, self.dt_s)
         #: limits of the move in progress ((0, 0): the configured profile)
         self.move_limits: Tuple[float, float] = (0.0, 0.0)
@@ -107,6 +113,7 @@ class AxisController:
         self.profile.reset(y)
         self.pid.reset(y, hold_n)
         self.imc.reset(y, hold_n)
+        self.friction.reset(y, hold_n)
         self._engaged = False
         self.feedforward_n = 0.0
         self.applied_n = self.applied_mean_n = hold_n
@@ -128,6 +135,8 @@ class AxisController:
         self._kv = config.pid.velocity_feedforward_n_s_per_m
         self._ka = config.pid.acceleration_feedforward_kg
         self.imc.retune(config.imc, transport_delay_samples(self.shared, config.imc))
+        self.friction.retune(config, self.pid, self.pid.y_prev, self.applied_mean_n)
+        self.shaper.set_enabled(config.dac_noise_shaping)
         if config.profile != self.config.profile and self.move_limits == (0.0, 0.0):
             profile = ReferenceProfile(config.profile, self.dt_s)
             profile.reset(self.profile.position_m if not self.profile.is_step
@@ -162,7 +171,15 @@ class AxisController:
         self.target_m = target_m
 
     def set_imc(self, enabled: bool) -> None:
-        """Engage or disengage the IMC compensation (bumpless, at the next sample)."""
+        """
+        Engage or disengage the IMC compensation (bumpless, at the next sample).
+
+        :raises ConfigurationError: engaging it with the stiffness integrator on (the IMC
+            cancels the pre-rolling spring the integrator needs as its plant).
+        """
+        if enabled and self.friction.k2 > 0.0:
+            raise ConfigurationError('imc.enabled', True,
+                                     'false while friction.integral_gain_n_per_m_s > 0')
         self.imc.enabled = enabled
 
     def reference_still(self) -> bool:
@@ -221,6 +238,7 @@ class AxisController:
         exc = self.excitation
         if target_m != self.target_m:
             self.still_samples = 0
+            self.imc.begin_move()
             if exc.active:
                 exc.stop('the target changed')
         else:
@@ -235,7 +253,13 @@ class AxisController:
             r, v, a = profile.update(target_m)
             ff = self._kv * v + self._ka * a
         imc = self.imc
-        comp = imc.update(y, acted_n)
+        fc = self.friction
+        if fc.model is not None:
+            # the observer sees only the force the feed-forward does not explain
+            comp = imc.update(y, None if acted_n is None else acted_n - fc.friction_ff_n)
+            comp += fc.step(r, self.applied_mean_n, self._alpha)
+        else:
+            comp = imc.update(y, acted_n)
         engaged = imc.engaged
         if engaged != self._engaged:
             # hand-over between integrator and IMC, with slow means (the instantaneous values
@@ -254,9 +278,13 @@ class AxisController:
                 out = self.pid.update(r, y, self.dt_s, ff, comp + e)
         else:
             out = self.pid.update(r, y, self.dt_s, ff, comp)
+        if fc.model is not None:
+            fc.integrate(y, self.pid.saturated, imc.config.limit_n)
+        if self.shaper.enabled:
+            out = self.shaper.shape(out)
         self.applied_n = applied = self.dac.applied_force_n(out)
         self.applied_mean_n += self._alpha * (applied - self.applied_mean_n)
-        imc.record(applied)
+        imc.record(applied - fc.friction_ff_n if fc.model is not None else applied)
         return out
 
     def state_values(self) -> Tuple[float, ...]:

@@ -30,6 +30,7 @@ from typing import Optional
 
 from friction_drive_axis.core.config.controller import ImcConfig
 from friction_drive_axis.core.control.filters import butterworth_lowpass
+from friction_drive_axis.core.control.scheduled import ScheduledFilter
 
 #: time constant of the slow mean of the estimate used for hand-overs [s]
 MEAN_TIME_S = 0.1
@@ -38,6 +39,11 @@ MEAN_TIME_S = 0.1
 def clamp(value: float, limit: float) -> float:
     """Return ``value`` limited to ``[-limit, limit]``."""
     return limit if value > limit else -limit if value < -limit else value
+
+
+def scheduled_filter(config: ImcConfig, rate_hz: float) -> Optional[ScheduledFilter]:
+    """Return the scheduled observer filter of ``config`` (None without scheduling)."""
+    return ScheduledFilter(config, rate_hz) if config.rest_cutoff_hz > 0.0 else None
 
 
 class ImcCompensator:
@@ -53,7 +59,7 @@ class ImcCompensator:
     __slots__ = ('config', 'mass_eq_kg', 'delay_samples', 'enabled', '_filter', '_inv_2m',
                  '_rate', '_inv_ts2', '_warmup_samples', '_u', '_y1', '_y2', '_warmup_left',
                  'a_pred', 'a_meas', 'error_filtered', 'estimate_n', 'estimate_mean_n',
-                 'compensation_n', 'engaged', '_alpha', '_use_acted', '_acted_prev')
+                 'compensation_n', 'engaged', '_alpha', '_use_acted', '_acted_prev', '_sched')
 
     def __init__(self, config: ImcConfig, rate_hz: float, mass_eq_kg: float,
                  delay_samples: int) -> None:
@@ -62,6 +68,7 @@ class ImcCompensator:
         self.delay_samples = delay_samples
         self.enabled = config.enabled
         self._filter = butterworth_lowpass(config.order, config.cutoff_hz, rate_hz)
+        self._sched = scheduled_filter(config, rate_hz)
         self._inv_2m = 0.5 / mass_eq_kg
         self._rate = rate_hz
         self._use_acted = config.model_input == 'applied'
@@ -84,6 +91,13 @@ class ImcCompensator:
         self._use_acted = config.model_input == 'applied'
         self._filter = butterworth_lowpass(config.order, config.cutoff_hz, self._rate)
         self._filter.reset(self.error_filtered)
+        sched = self._sched
+        self._sched = scheduled_filter(config, self._rate)
+        if self._sched is not None:
+            # bumpless both ways: the new filters start at the current output
+            self._sched.reset(self.error_filtered)
+            if sched is not None and sched.weight > 0.0:
+                self._sched.begin_move()
         self._warmup_samples = round(config.warmup_s * self._rate)
         history = list(self._u)
         self.delay_samples = delay_samples
@@ -103,6 +117,8 @@ class ImcCompensator:
         self._acted_prev = hold_n
         self._y1 = self._y2 = y
         self._filter.reset(hold_n / self.mass_eq_kg)
+        if self._sched is not None:
+            self._sched.reset(hold_n / self.mass_eq_kg)
         self._warmup_left = self._warmup_samples
         self.a_pred = self.a_meas = self.error_filtered = 0.0
         self.estimate_n = self.estimate_mean_n = clamp(hold_n, self.config.limit_n)
@@ -136,7 +152,11 @@ class ImcCompensator:
             self.a_pred = a_pred = (u[1] + u[0]) * self._inv_2m
         self.a_meas = a_meas = (y - 2.0 * self._y1 + self._y2) * self._inv_ts2
         self._y2, self._y1 = self._y1, y
-        self.error_filtered = ef = self._filter(a_pred - a_meas)
+        sched = self._sched
+        if sched is None:
+            self.error_filtered = ef = self._filter(a_pred - a_meas)
+        else:
+            self.error_filtered = ef = sched(a_pred - a_meas)
         est = self.mass_eq_kg * ef
         lim = self.config.limit_n
         self.estimate_n = est = lim if est > lim else -lim if est < -lim else est
@@ -148,6 +168,16 @@ class ImcCompensator:
             self.engaged = self.enabled
         self.compensation_n = est if self.engaged else 0.0
         return self.compensation_n
+
+    def begin_move(self) -> None:
+        """Tell a scheduled observer that the target has changed (a move begins)."""
+        if self._sched is not None:
+            self._sched.begin_move()
+
+    @property
+    def move_weight(self) -> float:
+        """Return the scheduled observer's move weight (1 without scheduling)."""
+        return self._sched.weight if self._sched is not None else 1.0
 
     def record(self, applied_n: float) -> None:
         """Report the total force applied for this sample (drives the model)."""

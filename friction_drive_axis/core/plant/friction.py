@@ -115,6 +115,11 @@ class DahlFriction(FrictionModel):
         """Forget the displacement history."""
         self._f = 0.0
 
+    def set_force(self, force_n: float) -> None:
+        """Set the state to ``force_n``, limited to just inside ``(-F_r, F_r)``."""
+        lim = 0.999 * self.rolling_resistance_n
+        self._f = lim if force_n > lim else -lim if force_n < -lim else force_n
+
     def local_stiffness_n_per_m(self, direction: float) -> float:
         """Return dF/dx for motion in ``direction`` (sign) from the current state."""
         w = 1.0 - math.copysign(1.0, direction) * self._f / self.rolling_resistance_n

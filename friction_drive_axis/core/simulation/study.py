@@ -9,13 +9,19 @@ from dataclasses import dataclass
 from typing import Dict, List
 
 from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.simulation.closed_loop import simulate, SimulationResult
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, windows_from_steps
 from friction_drive_axis.core.steps.plans import StepPlan
 from friction_drive_axis.core.steps.summary import compare_controllers, summarize
 
-CONTROLLERS = ('pid', 'pid+imc')
+#: the controller modes a study can run (``CONTROLLER_MODES``)
+CONTROLLERS = tuple(CONTROLLER_MODES)
+
+#: the controller settings of a frictionless plant (no friction model)
+FRICTION_MODEL_OFF = {'controller.friction.feedforward': False,
+                      'controller.friction.integral_gain_n_per_m_s': 0.0}
 
 
 @dataclass
@@ -29,15 +35,23 @@ class CaseResult:
 
 
 def with_controller(config: AxisConfig, controller: str) -> AxisConfig:
-    """Return ``config`` with the IMC switched for ``controller`` ('pid' or 'pid+imc')."""
+    """Return ``config`` with the controller set to the mode ``controller`` (CONTROLLERS)."""
     if controller not in CONTROLLERS:
         raise ValueError(f'controller must be one of {CONTROLLERS}, got {controller!r}')
-    return with_overrides(config, {'controller.imc.enabled': controller == 'pid+imc'})
+    return with_overrides(config, {f'controller.{k}': v
+                                   for k, v in CONTROLLER_MODES[controller].items()})
 
 
 def frictionless(config: AxisConfig) -> AxisConfig:
-    """Return ``config`` on the frictionless plant (the nominal run for Delta-t)."""
-    return with_overrides(config, {'driver.plant.friction.model': 'none'})
+    """
+    Return ``config`` on the frictionless plant (the nominal run for Delta-t).
+
+    The controller's own friction model is switched off too: its stiffness integrator needs the
+    pre-rolling spring (it is unstable without it), and the controller configured for a
+    frictionless plant has no friction model.
+    """
+    return with_overrides(config, {'driver.plant.friction.model': 'none',
+                                   **FRICTION_MODEL_OFF})
 
 
 def plan_metrics(config: AxisConfig, plan: StepPlan, result: SimulationResult,
