@@ -7,6 +7,7 @@ from friction_drive_axis.core.config.controller import CONTROLLER_MODES, Control
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.config.schema import from_flat
 from friction_drive_axis.core.control.controller import AxisController
+from friction_drive_axis.core.control.rest_loop import analyse
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.simulation.closed_loop import simulate
 from friction_drive_axis.core.simulation.study import frictionless, with_controller
@@ -183,3 +184,11 @@ def test_noise_shaping_carries_the_quantisation_error():
     shaper = loop.ctrl.shaper
     lsb = 2.0 * loop.ctrl.dac.force_max_n / 2 ** loop.cfg.shared.dac_bits
     assert 0.0 < abs(shaper.error_n) <= lsb
+
+
+def test_the_stiffness_integrator_needs_the_pre_rolling_spring():
+    cfg = with_controller(AxisConfig(), 'pid+friction')
+    assert analyse(cfg, 2.0e6)['stable'] and analyse(cfg, 0.7 * 2.0e6)['stable']
+    assert analyse(cfg, 2.0e6, delay_samples=1)['stable']  # a command one sample late
+    assert not analyse(cfg, 0.0)['stable']
+    assert analyse(with_controller(AxisConfig(), 'pid+imc'), 0.0)['stable']
