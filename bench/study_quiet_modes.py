@@ -51,7 +51,9 @@ SIGMA0 = CONFIG.driver.plant.friction.initial_stiffness_n_per_m
 FR = CONFIG.driver.plant.friction.rolling_resistance_n
 DWELL = 1.0
 ROBUST = {'s0-30': {'driver.plant.friction.initial_stiffness_n_per_m': 0.7 * SIGMA0},
-          's0+30': {'driver.plant.friction.initial_stiffness_n_per_m': 1.3 * SIGMA0},
+          # (the stiffer spring needs a shorter plant sub-step: PlantConfig's own rule)
+          's0+30': {'driver.plant.friction.initial_stiffness_n_per_m': 1.3 * SIGMA0,
+                    'driver.plant.substep_max_s': 2.0e-4},
           'Fr-30': {'driver.plant.friction.rolling_resistance_n': 0.7 * FR},
           'Fr+30': {'driver.plant.friction.rolling_resistance_n': 1.3 * FR}}
 LOAD = {'driver.plant.load.amplitude_n': 0.5, 'driver.plant.load.frequency_hz': 10.0}

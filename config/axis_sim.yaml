@@ -65,8 +65,16 @@
       tracking_time_s: 24.7e-3
       velocity_feedforward_n_s_per_m: 0.0
       acceleration_feedforward_kg: 0.0
+    dac_noise_shaping: true     # the DAC's quantisation error carried to the next command
+    friction:                   # the controller's Dahl model (configured or identified sigma0, F_r)
+      feedforward: true         # its force along the nominal (frictionless) trajectory
+      stiffness_n_per_m: 2.0e+6
+      rolling_resistance_n: 2.0
+      exponent: 1.0
+      integral_gain_n_per_m_s: 2.5e+8   # stiffness integrator on the pre-rolling spring
+      scale_velocity_m_s: 1.0e-5
     imc:
-      enabled: true
+      enabled: false            # the default is 'pid+friction' (README); true: the paper's IMC
       cutoff_hz: 300.0          # well above the servo bandwidth; see README "IMC cut-off"
       order: 2
       warmup_s: 0.05

@@ -1,7 +1,7 @@
 """The axis controller: bumpless hand-overs, resets and live reconfiguration on the plant."""
 
 from friction_drive_axis.core.config.axis import AxisConfig
-from friction_drive_axis.core.config.controller import ControllerConfig
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES, ControllerConfig
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.config.schema import from_flat
 from friction_drive_axis.core.control.controller import AxisController
@@ -18,7 +18,9 @@ class Loop:
     """Controller on the plant in the lockstep order, recording the true position."""
 
     def __init__(self, imc: bool, **overrides):
-        cfg = with_overrides(AxisConfig(), {**NOISE_FREE, 'controller.imc.enabled': imc,
+        mode = CONTROLLER_MODES['pid+imc' if imc else 'pid']
+        cfg = with_overrides(AxisConfig(), {**NOISE_FREE,
+                                            **{f'controller.{k}': v for k, v in mode.items()},
                                             **overrides})
         self.plant = FrictionDrivePlant(cfg.driver.plant, cfg.shared)
         self.ctrl = AxisController(cfg.shared, cfg.controller)
@@ -91,7 +93,8 @@ def test_reset_with_the_held_force_is_bumpless(imc, warmup_s):
 def test_reconfigure_keeps_state_and_is_bumpless():
     loop = Loop(imc=True)
     loop.run(1000, 50e-9)
-    new = from_flat(ControllerConfig, {'imc.cutoff_hz': 250.0, 'pid.kp_n_per_m': 2.0e5})
+    new = from_flat(ControllerConfig, {**CONTROLLER_MODES['pid+imc'], 'imc.cutoff_hz': 250.0,
+                                       'pid.kp_n_per_m': 2.0e5})
     loop.ctrl.reconfigure(new)
     assert loop.ctrl.pid.config.kp_n_per_m == 2.0e5
     assert loop.ctrl.imc.config.cutoff_hz == 250.0 and not loop.ctrl.imc.warming_up

@@ -4,6 +4,7 @@ import math
 
 from friction_drive_axis.core import design
 from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -91,6 +92,7 @@ def test_eq9_against_sigma0_matches_the_simulator(bits):
     from friction_drive_axis.core.simulation.closed_loop import simulate
     from friction_drive_axis.core.steps.plans import make_plan
     config = with_overrides(AxisConfig(), {
+        **{f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()},
         'shared.dac_bits': bits, 'shared.encoder.preset': 'custom',
         'shared.encoder.noise_std_m': 0.0, 'shared.encoder.resolution_m': 1e-12})
     rows = {r.name: r for r in design.design_report(config)}

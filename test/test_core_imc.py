@@ -43,7 +43,7 @@ def test_modelling_error_is_zero_on_the_rigid_plant(delay):
 
 
 def test_estimate_converges_to_the_disturbance_and_compensation_cancels_it():
-    imc = ImcCompensator(ImcConfig(cutoff_hz=200.0, warmup_s=0.0, limit_n=10.0), RATE, M, 0)
+    imc = ImcCompensator(ImcConfig(enabled=True, cutoff_hz=200.0, warmup_s=0.0, limit_n=10.0), RATE, M, 0)
     plant = RigidMass(disturbance_n=0.8)
     imc.reset(0.0)
     for k in range(400):
@@ -60,7 +60,7 @@ def test_estimate_converges_to_the_disturbance_and_compensation_cancels_it():
 
 
 def test_warm_up_holds_the_compensation_at_zero():
-    imc = ImcCompensator(ImcConfig(warmup_s=0.01), RATE, M, 0)
+    imc = ImcCompensator(ImcConfig(enabled=True, warmup_s=0.01), RATE, M, 0)
     plant = RigidMass(disturbance_n=0.5)
     imc.reset(0.0)
     comps = []
@@ -85,7 +85,7 @@ def test_disabled_observer_still_estimates():
 
 
 def test_estimate_is_clamped():
-    imc = ImcCompensator(ImcConfig(limit_n=0.1, warmup_s=0.0), RATE, M, 0)
+    imc = ImcCompensator(ImcConfig(enabled=True, limit_n=0.1, warmup_s=0.0), RATE, M, 0)
     plant = RigidMass(disturbance_n=5.0)
     imc.reset(0.0)
     for _ in range(200):

@@ -59,7 +59,7 @@ def step_at(u, k):
     ('controller.imc.rest_cutoff_hz', 600.0, True, 'imc.rest_cutoff_hz'),
     ('controller.friction.integral_gain_n_per_m_s', 3e9, False,
      'friction.integral_gain_n_per_m_s'),
-    ('controller.friction.integral_gain_n_per_m_s', 2e8, True,
+    ('controller.friction.integral_gain_n_per_m_s', 2.1e9, True,
      'friction.integral_gain_n_per_m_s'),
 ])
 def test_bad_values_are_refused_with_the_reason(key, value, imc, field):
@@ -83,11 +83,19 @@ def test_schedule_hold_shorter_than_its_blend_and_out_of_range_values_are_refuse
             from_flat(ControllerConfig, bad)
 
 
-def test_the_imc_cannot_be_engaged_beside_the_stiffness_integrator():
+def test_engaging_the_imc_suspends_the_stiffness_integrator_bumplessly():
     loop = Loop(mode('pid+friction'))
-    with pytest.raises(ConfigurationError, match='integral_gain'):
-        loop.ctrl.set_imc(True)
-    assert not loop.ctrl.imc.enabled
+    loop.run(3000, 25e-9)
+    held = loop.ctrl.friction.stiffness_i_n
+    assert held != 0.0
+    loop.ctrl.set_imc(True)
+    loop.run(2000, 25e-9)
+    assert loop.ctrl.imc.engaged and loop.ctrl.friction.stiffness_i_n == 0.0
+    jump, before = step_at(loop.u, 3000)
+    assert jump <= max(2e-4, before), (jump, before)
+    loop.ctrl.set_imc(False)
+    loop.run(2000, 25e-9)
+    assert loop.ctrl.friction.stiffness_i_n != 0.0  # running again, from zero
 
 
 @pytest.mark.parametrize('base, name', [('pid+imc', n) for n in NEW_MODES] + [

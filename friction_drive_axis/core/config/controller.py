@@ -1,6 +1,7 @@
 """The PID + IMC controller node (``axis_controller``) and its cross-checks."""
 
 from dataclasses import dataclass
+from typing import Mapping
 
 from friction_drive_axis.core.config.excitation import check_excitation, ExcitationConfig
 from friction_drive_axis.core.config.schema import param, Section, section
@@ -35,7 +36,8 @@ class PidConfig(Section):
 class ImcConfig(Section):
     """The paper's IMC compensator: an acceleration-level disturbance observer."""
 
-    enabled: bool = param(True, 'Add the IMC compensation to the PID output')
+    enabled: bool = param(False, 'Add the IMC compensation to the PID output (the shipped '
+                          "default is the quiet mode 'pid+friction' instead; see README)")
     cutoff_hz: float = param(300.0, 'Butterworth cut-off of the modelling-error filter; must '
                              'sit well above the servo bandwidth (see README)', unit='Hz',
                              low=0.1, high=1e5)
@@ -66,7 +68,7 @@ class ImcConfig(Section):
 class FrictionCompConfig(Section):
     """The controller's own pre-rolling (Dahl) model: feed-forward and stiffness integrator."""
 
-    feedforward: bool = param(False, 'Add the Dahl force of the nominal trajectory (a noise-free '
+    feedforward: bool = param(True, 'Add the Dahl force of the nominal trajectory (a noise-free '
                               'copy of the PID loop on the rigid mass) to the command')
     stiffness_n_per_m: float = param(2.0e6, 'Model sigma0 (configured or identified)',
                                      unit='N/m', low=1.0, high=1e10)
@@ -74,9 +76,10 @@ class FrictionCompConfig(Section):
                                         low=1e-6, high=1e4)
     exponent: float = param(1.0, 'Model Dahl exponent n', low=0.1, high=5.0)
     integral_gain_n_per_m_s: float = param(
-        0.0, 'Stiffness integrator on (nominal trajectory - measured position), scaled by the '
+        2.5e8, 'Stiffness integrator on (nominal trajectory - measured position), scaled by the '
         "model's small-signal stiffness: rejects loads using the pre-rolling spring as the "
-        'plant; needs imc.enabled false and the friction spring (0 = off)', unit='N/(m s)',
+        'plant; suspended while the IMC is engaged; needs the friction spring (0 = off)',
+        unit='N/(m s)',
         low=0.0, high=1e10)
     scale_velocity_m_s: float = param(
         1e-5, 'Stiffness integrator: model velocity above which its gain follows the stiffness '
@@ -106,7 +109,7 @@ class ControllerConfig(Section):
     pid: PidConfig = section(PidConfig)
     imc: ImcConfig = section(ImcConfig)
     friction: FrictionCompConfig = section(FrictionCompConfig)
-    dac_noise_shaping: bool = param(False, 'First-order error feedback of the DAC quantisation '
+    dac_noise_shaping: bool = param(True, 'First-order error feedback of the DAC quantisation '
                                     '(the command carries the last quantisation error): moves '
                                     "the DAC's error to high frequency, where the mass filters "
                                     'it; one LSB is 0.46 nm on the pre-rolling spring at rest')
@@ -138,10 +141,13 @@ def check_quiet_modes(shared: SharedConfig, controller: ControllerConfig) -> Non
     """
     Cross-check the scheduled IMC and the friction model's feed-forward and integrator.
 
+    The stiffness integrator beside an enabled IMC is not refused: the IMC cancels the
+    pre-rolling spring the integrator needs as its plant, so the integrator is suspended while
+    the IMC is engaged (``AxisController``).
+
     :raises ConfigurationError: a rest cut-off at or above a quarter of the servo rate, a move
-        hold shorter than its blend, the stiffness integrator together with the IMC (which
-        cancels the pre-rolling spring the integrator uses as its plant), or an integrator gain
-        whose pole on that spring ``1 - k2 dt / sigma0`` passes 0.5.
+        hold shorter than its blend, or an integrator gain whose pole on the spring
+        ``1 - k2 dt / sigma0`` passes 0.5.
     """
     imc = controller.imc
     if imc.rest_cutoff_hz >= shared.rate_hz / 4.0:
@@ -151,10 +157,6 @@ def check_quiet_modes(shared: SharedConfig, controller: ControllerConfig) -> Non
         raise ConfigurationError('imc.move_hold_s', imc.move_hold_s,
                                  f'>= blend_up_s = {imc.blend_up_s!r} s')
     fr = controller.friction
-    if fr.integral_gain_n_per_m_s > 0.0 and imc.enabled:
-        raise ConfigurationError('friction.integral_gain_n_per_m_s', fr.integral_gain_n_per_m_s,
-                                 '0.0 with imc.enabled (the IMC cancels the pre-rolling spring '
-                                 'the stiffness integrator needs as its plant)')
     if fr.integral_gain_n_per_m_s * shared.dt_s > 0.5 * fr.stiffness_n_per_m:
         raise ConfigurationError('friction.integral_gain_n_per_m_s', fr.integral_gain_n_per_m_s,
                                  f'<= 0.5 stiffness_n_per_m / dt = '
@@ -192,3 +194,20 @@ CONTROLLER_MODES = {
     'pid+friction': {**_QUIET_OFF, 'friction.feedforward': True,
                      'friction.integral_gain_n_per_m_s': 2.5e8, 'dac_noise_shaping': True},
 }
+
+#: the controller parameters that tell the modes apart (the sequencer follows them)
+MODE_KEYS = ('imc.enabled', 'imc.cutoff_hz', 'imc.rest_cutoff_hz', 'friction.feedforward',
+             'friction.integral_gain_n_per_m_s', 'dac_noise_shaping')
+_MODE_DEFAULTS = {'imc.cutoff_hz': 300.0, 'imc.rest_cutoff_hz': 0.0}
+
+
+def controller_mode_name(values: Mapping[str, object]) -> str:
+    """
+    Return the name of the mode whose settings ``values`` (MODE_KEYS) are; 'custom' if none.
+
+    A key a mode does not set must have its default value (the IMC cut-offs 300 and 0 Hz).
+    """
+    for name, mode in CONTROLLER_MODES.items():
+        if all(values.get(k) == mode.get(k, _MODE_DEFAULTS.get(k)) for k in MODE_KEYS):
+            return name
+    return 'custom'

@@ -33,7 +33,6 @@ from friction_drive_axis.core.control.imc import clamp, ImcCompensator, MEAN_TIM
 from friction_drive_axis.core.control.pid import Pid
 from friction_drive_axis.core.control.reference import ReferenceProfile
 from friction_drive_axis.core.plant.actuator import ForceDac
-from friction_drive_axis.errors import ConfigurationError
 
 
 @dataclass(frozen=True)
@@ -174,12 +173,11 @@ class AxisController:
         """
         Engage or disengage the IMC compensation (bumpless, at the next sample).
 
-        :raises ConfigurationError: engaging it with the stiffness integrator on (the IMC
-            cancels the pre-rolling spring the integrator needs as its plant).
+        The stiffness integrator (``friction.integral_gain_n_per_m_s``) is suspended while the
+        IMC is engaged (the IMC cancels the pre-rolling spring the integrator needs as its
+        plant): its force goes to the PID integrator, and it starts from zero when the IMC
+        disengages.
         """
-        if enabled and self.friction.k2 > 0.0:
-            raise ConfigurationError('imc.enabled', True,
-                                     'false while friction.integral_gain_n_per_m_s > 0')
         self.imc.enabled = enabled
 
     def reference_still(self) -> bool:
@@ -266,9 +264,14 @@ class AxisController:
             # carry encoder noise): at rest the IMC estimate equals the applied force, so on
             # engaging the integrator gives that up; on disengaging it takes the IMC's mean
             # (what the IMC takes over is at most its clamp)
-            self.pid.absorb(-clamp(self.applied_mean_n, imc.config.limit_n) if engaged
-                            else imc.estimate_mean_n)
+            # (the IMC's model sees the force beside the friction feed-forward: so does this)
+            self.pid.absorb(-clamp(self.applied_mean_n - fc.friction_ff_n, imc.config.limit_n)
+                            if engaged else imc.estimate_mean_n)
             self._engaged = engaged
+            if engaged and fc.stiffness_i_n != 0.0:  # suspended while the IMC is engaged
+                self.pid.absorb(fc.stiffness_i_n)
+                comp -= fc.stiffness_i_n
+                fc.stiffness_i_n = 0.0
         self.feedforward_n = ff
         if exc.active:
             e = exc.sample()
@@ -278,7 +281,7 @@ class AxisController:
                 out = self.pid.update(r, y, self.dt_s, ff, comp + e)
         else:
             out = self.pid.update(r, y, self.dt_s, ff, comp)
-        if fc.model is not None:
+        if fc.model is not None and not engaged:
             fc.integrate(y, self.pid.saturated, imc.config.limit_n)
         if self.shaper.enabled:
             out = self.shaper.shape(out)

@@ -22,8 +22,9 @@ from typing import Any, Dict, List, Mapping, Sequence, Tuple
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.simulation.study import CONTROLLERS, run_case as run_plan
-from friction_drive_axis.core.steps.metrics import analyze_steps, summarize, windows_from_steps
+from friction_drive_axis.core.steps.metrics import analyze_steps, windows_from_steps
 from friction_drive_axis.core.steps.plans import make_plan, PATTERNS, step_sizes
+from friction_drive_axis.core.steps.summary import summarize
 from friction_drive_axis.errors import ConfigurationError
 import numpy as np
 
