@@ -197,7 +197,7 @@ def main() -> None:
             print(row + (f' {"yes" if ok else "NO"}' if plants[1:] else ''))
     costs = {} if args.no_cost else per_tick_costs_us(modes)
     print('\nsummary over the 8 cases (removal and jitter: worst case; load: 0.5 N at 10 Hz, '
-          'at-rest RMS, x today\'s IMC):')
+          "at-rest RMS, x today's IMC):")
     print(f'{"mode":12s} {"min removed":>11s} {"max xPID":>8s} {"min rem +-30%":>13s} '
           f'{"stable":>6s} {"load 16/1 nm":>14s} {"xIMC 16/1":>10s} {"us/tick":>7s}')
     for m in modes:

@@ -21,7 +21,7 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     proc = ros_graph.spawn([processes.find_executable('bringup'), '--campaign', '--localhost',
                             '--sizes', '25e-9', '--patterns', 'reverse', '--steps', '2',
                             '--dwell', '1.0', '--out', str(out), '--namespace', '/axis_demo'])
-    code = proc.wait(timeout=240)
+    code = proc.wait(timeout=360)
     text = ros_graph.output(proc)
     assert code == 0, text[-3000:]
     runs = list(out.iterdir())
@@ -58,7 +58,12 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     assert not differing, f'{differing}\n{text[-3000:]}'
     html = (run / 'report.html').read_text()
     assert html.count('data:image/png;base64,') >= len(FIGURES)
-    assert 'IMC removes' in text and '[campaign] run 2/2: pid+imc' in text
+    assert 'IMC removes' in text and '[campaign] run 2/3: pid+imc' in text
+    # the shipped default through the ROS loop: the delay removed without the IMC's jitter
+    quiet = case['modes']['pid+friction']
+    assert quiet['delay_removed_fraction'] >= 0.90
+    assert quiet['true_jitter_rms_m'] < case['imc_true_jitter_rms_m']
+    assert 'pid+friction' in metrics['summary'] and 'delta-t and jitter at rest per mode' in html
     assert 'IMC jit nm' in text and 'for a true jitter at rest of' in text
     # the identification phase: the plant FRF (nm, two bands; um) and the friction
     assert [f['injection'] for f in metrics['frf']] == ['force'] * 3

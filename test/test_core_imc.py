@@ -43,7 +43,8 @@ def test_modelling_error_is_zero_on_the_rigid_plant(delay):
 
 
 def test_estimate_converges_to_the_disturbance_and_compensation_cancels_it():
-    imc = ImcCompensator(ImcConfig(enabled=True, cutoff_hz=200.0, warmup_s=0.0, limit_n=10.0), RATE, M, 0)
+    imc = ImcCompensator(ImcConfig(enabled=True, cutoff_hz=200.0, warmup_s=0.0, limit_n=10.0),
+                         RATE, M, 0)
     plant = RigidMass(disturbance_n=0.8)
     imc.reset(0.0)
     for k in range(400):

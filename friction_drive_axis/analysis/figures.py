@@ -32,7 +32,8 @@ MS = 1e3
 MAX_POINTS = 20000
 #: window of the centred mean drawn over the IMC's noisy internals [s]
 SMOOTH_S = 0.02
-COLORS = {'pid': '#d62728', 'pid+imc': '#1f77b4', 'unknown': '#7f7f7f'}
+COLORS = {'pid': '#d62728', 'pid+imc': '#1f77b4', 'pid+friction': '#2ca02c',
+          'pid+sched': '#9467bd', 'ff+dob': '#8c564b', 'ff+ki': '#e377c2', 'unknown': '#7f7f7f'}
 
 
 def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS

@@ -7,19 +7,21 @@ up on ``/parameter_events``, which the recorder records too. Each change is plac
 recorder's receive clock (``log_ns``), the clock the recorded ``joint_states`` samples also
 carry, so it is compared with a plan's start on one clock whatever the driver's time base.
 A plan is re-simulated and measured with the parameters in effect when its first step was
-commanded. ``imc.enabled`` is left out: the controller of each step is known per step.
+commanded. The mode parameters (``imc.enabled``, the friction model's switches: ``MODE_KEYS``)
+are left out: the controller mode of each step is known per step.
 """
 
 from dataclasses import dataclass
 from typing import Any, List, Optional, Sequence, Tuple
 
 from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.controller import MODE_KEYS
 from friction_drive_axis.core.config.params_file import (NODE_SECTIONS, SHARED_PARAMETER_NAMES,
                                                          with_overrides)
 from friction_drive_axis.errors import ConfigurationError
 
 #: parameters whose changes the analysis already follows step by step
-FOLLOWED_PER_STEP = ('imc.enabled',)
+FOLLOWED_PER_STEP = MODE_KEYS
 
 #: rcl_interfaces/msg/ParameterType: the field of ParameterValue each type is held in
 _VALUE_FIELDS = {1: 'bool_value', 2: 'integer_value', 3: 'double_value', 4: 'string_value',

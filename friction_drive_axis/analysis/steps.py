@@ -35,8 +35,7 @@ from friction_drive_axis.analysis.recorded import RecordedRun
 from friction_drive_axis.analysis.setpoint_steps import plans_from_setpoints
 from friction_drive_axis.analysis.time_bases import segments, Signals
 from friction_drive_axis.core.config.axis import AxisConfig
-from friction_drive_axis.core.config.params_file import with_overrides
-from friction_drive_axis.core.simulation.study import CONTROLLERS
+from friction_drive_axis.core.simulation.study import CONTROLLERS, with_controller
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, TRUE_FIELDS
 from friction_drive_axis.core.steps.report import StepReport, windows_of
 from friction_drive_axis.core.steps.summary import compare_controllers, summarize
@@ -205,7 +204,7 @@ def analyze_run(run: RecordedRun, ignore_events: bool = False, nominal: bool = T
 
 def _compared_part(config: AxisConfig) -> tuple:
     """Return what must not change between plans whose controllers are compared."""
-    normal = with_overrides(config, {'controller.imc.enabled': True})
+    normal = with_controller(config, 'pid+imc')  # the modes compared differ in these only
     return (normal.shared, normal.driver.plant, normal.controller, normal.sequencer.metrics)
 
 

@@ -7,7 +7,8 @@ Usage::
             [--domain-id N] [--no-record]
             [--no-sequencer] [--log-dir DIR] [--grace S]
             [--campaign [--out runs] [--sizes 25e-9,50e-9] [--patterns updown,reverse]
-                        [--steps 4] [--dwell 1.0] [--no-identify]]
+                        [--steps 4] [--dwell 1.0] [--controllers pid,pid+imc,pid+friction]
+                        [--encoder 16nm|1nm] [--no-identify]]
 
 Starts ``driver``, ``controller``, ``step_sequencer`` and ``recorder`` (not with ``--no-record``;
 it records to the file's ``recorder.output_dir``, ``runs`` by default)
@@ -57,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='seconds between SIGINT and SIGKILL when stopping (default: 5)')
     c = p.add_argument_group('campaign', 'run the step campaign, record and report it')
     c.add_argument('--campaign', action='store_true',
-                   help='PID then PID + IMC over every size and pattern, recorded to '
+                   help='each controller mode over every size and pattern, recorded to '
                    'OUT/<timestamp>/campaign.mcap and analyzed into report.html')
     c.add_argument('--out', default='runs', help='folder of the campaign runs (default: runs)')
     c.add_argument('--sizes', default='25e-9,50e-9', help='step sizes [m] (default: 25e-9,50e-9)')
@@ -66,6 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument('--steps', type=int, default=4,
                    help='steps per plan; updown: up, then as many down (default: 4)')
     c.add_argument('--dwell', type=float, default=1.0, help='dwell per step [s] (default: 1.0)')
+    c.add_argument('--controllers', default='pid,pid+imc,pid+friction',
+                   help='controller modes, in order (default: pid,pid+imc,pid+friction; any of '
+                   'CONTROLLER_MODES: pid, pid+imc, pid+sched, ff+dob, ff+ki, pid+friction)')
+    c.add_argument('--encoder', choices=('16nm', '1nm'), default=None,
+                   help="encoder preset of the run (default: the parameters file's)")
     c.add_argument('--no-identify', action='store_true',
                    help='skip the identification phase (frequency response and friction)')
     return p

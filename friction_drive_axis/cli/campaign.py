@@ -4,18 +4,22 @@
 Driver (sim, lockstep), controller, step sequencer and recorder run as separate processes; the
 campaign drives them through their services, as a user would with ``ros2 service call`` and
 ``ros2 param set``: steps of 25 nm and 50 nm, ``updown`` (like the paper's figs. 14/15) and
-``reverse``, first with PID alone, then with PID + IMC (switched with the controller's
-``~/set_imc``). Everything goes to ``<out>/<timestamp>/campaign.mcap``; then the bag is analyzed
-(the same code as ``analyze_bag``) into ``report.html``, the PNG figures and ``metrics.json``,
-and the terminal shows per case the delay the IMC removed next to its price, the true jitter at
-rest of both controllers (the simulated backend publishes the carriage's true state and the
-recorder records it). Last, unless ``--no-identify``, a short identification phase
+``reverse``, first with PID alone, then with PID + IMC, then with the shipped default
+``pid+friction`` (``--controllers``; each a named mode of ``CONTROLLER_MODES``, switched with
+``ros2 param set`` on the controller's mode parameters), with the encoder ``--encoder``.
+Everything goes to ``<out>/<timestamp>/campaign.mcap``; then the bag is analyzed (the same code
+as ``analyze_bag``) into ``report.html``, the PNG figures and ``metrics.json``, and the terminal
+shows per case the delay each mode removed next to its price, the true jitter at rest of every
+controller (the simulated backend publishes the carriage's true state and the recorder records
+it). Last, unless ``--no-identify``, a short identification phase
 (:mod:`~friction_drive_axis.cli.campaign_identification`): the plant's frequency response
 through ``~/excite`` and the friction from micrometre reverse steps; the report gains its
 frequency-response section and identification table.
 """
 
 from dataclasses import dataclass
+import html
+import math
 from pathlib import Path
 import re
 import shutil
@@ -38,6 +42,7 @@ from friction_drive_axis.cli.common import (dump_json, EXIT_FAILURE, EXIT_INTERR
                                             fail, load_config)
 from friction_drive_axis.cli.launcher import bring_up, PROG
 from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.config.params_file import dump_params_file, with_overrides
 from friction_drive_axis.core.steps.plans import step_sizes
 from friction_drive_axis.core.steps.report import parse_step_event
@@ -48,10 +53,14 @@ from friction_drive_axis.interface import (CONTROLLER_NODE, DIAGNOSTICS, DRIVER_
                                            RECORDER_NODE, SEQUENCER_NODE, STEP_EVENTS)
 from friction_drive_axis.nodes.graph_client import GraphClient
 from friction_drive_axis.nodes.qos import DIAGNOSTICS_QOS, STEP_EVENTS_QOS
+from rcl_interfaces.srv import SetParameters
 from std_srvs.srv import SetBool, Trigger
 
 BAG_FILE = 'campaign.mcap'
-CONTROLLERS = ('pid', 'pid+imc')
+#: the controller modes a campaign runs by default, in order (``--controllers``)
+CONTROLLERS = ('pid', 'pid+imc', 'pid+friction')
+#: the mode the identification phase runs with (today's IMC)
+IDENTIFICATION_MODE = 'pid+imc'
 #: the campaign stalled when the driver's tick count did not move for this long (wall) [s]: a
 #: lockstep run may be slow on a loaded machine, never judged by a deadline, only by progress
 STALL_S = 60.0
@@ -89,10 +98,14 @@ class CampaignRun:
 
 
 def campaign_runs(sizes_m: Sequence[float], patterns: Sequence[str], steps: int,
-                  dwell_s: float) -> List[CampaignRun]:
-    """Return the runs: every size and pattern with PID alone, then again with PID + IMC."""
+                  dwell_s: float, controllers: Sequence[str] = CONTROLLERS
+                  ) -> List[CampaignRun]:
+    """Return the runs: every size and pattern with each controller mode in turn."""
+    for c in controllers:
+        if c not in CONTROLLER_MODES:
+            raise ValueError(f'unknown controller mode {c!r}: one of {tuple(CONTROLLER_MODES)}')
     return [CampaignRun(c, p, s, steps, dwell_s)
-            for c in CONTROLLERS for s in sizes_m for p in patterns]
+            for c in controllers for s in sizes_m for p in patterns]
 
 
 def campaign_config(base: AxisConfig, out_dir: Path, bag_name: str) -> AxisConfig:
@@ -209,7 +222,7 @@ class CampaignJob:
         client.node.create_subscription(DiagnosticArray, DIAGNOSTICS, diagnostics.append,
                                         DIAGNOSTICS_QOS)
         for node, service, srv in ((SEQUENCER_NODE, 'run', Trigger),
-                                   (CONTROLLER_NODE, 'set_imc', SetBool),
+                                   (CONTROLLER_NODE, 'set_parameters', SetParameters),
                                    (DRIVER_NODE, 'enable', SetBool),
                                    (RECORDER_NODE, 'stop', Trigger)):
             client.wait_for_service(srv, self._name(node, service), timeout_s=60.0)
@@ -219,9 +232,7 @@ class CampaignJob:
         self._progress_s = time.monotonic()
         for index, run in enumerate(self.runs, 1):
             self._check_progress(stop, diagnostics)
-            self._check(client.call_service(
-                SetBool, self._name(CONTROLLER_NODE, 'set_imc'),
-                SetBool.Request(data=run.controller == 'pid+imc')), 'switch the IMC')
+            self._set_mode(client, run.controller)
             results = client.set_parameters(self._name(SEQUENCER_NODE), {
                 'pattern': run.pattern, 'step_size_m': run.size_m, 'steps': run.steps,
                 'dwell_s': run.dwell_s})
@@ -252,6 +263,8 @@ class CampaignJob:
                         self.say(f'  {run.label} step {done}/{run.step_count}: '
                                  f'{events[seen - 1].status[0].message}')
         if self.identify:  # last: its micrometre moves would disturb the nanometre steps
+            self._set_mode(client, IDENTIFICATION_MODE)
+
             def wait_plan(plan_id: int, count: int) -> None:
                 def reported() -> int:
                     return sum(parse_step_event({kv.key: kv.value for kv in e.status[0].values}
@@ -269,6 +282,12 @@ class CampaignJob:
         self.say(f'recorder: {reply.message}')
         return EXIT_OK
 
+    def _set_mode(self, client: GraphClient, mode: str) -> None:
+        """Switch the controller to the named mode (its parameters, as ``ros2 param set``)."""
+        for r in client.set_parameters(self._name(CONTROLLER_NODE), CONTROLLER_MODES[mode]):
+            if not r.successful:
+                raise RuntimeError(f'the controller refused the mode {mode}: {r.reason}')
+
     @staticmethod
     def _check(response, what: str):
         if not response.success:
@@ -278,13 +297,15 @@ class CampaignJob:
 
 def case_table(analysis: Analysis, plan_runs: Dict[int, CampaignRun]) -> List[Dict[str, object]]:
     """
-    Return per case (size, pattern) the IMC's gain and price: Delta-t and true jitter of both.
+    Return per case (size, pattern) each mode's gain and price: Delta-t and true jitter.
 
     :param analysis: the analyzed campaign bag.
     :param plan_runs: plan id -> the campaign run it was.
     :returns: per case ``compare_controllers`` of the PID and PID + IMC steps (flagged when
         fewer than three timed steps per controller are behind it), with ``size_m``,
-        ``pattern`` and the PID + IMC resolved fraction.
+        ``pattern`` and the PID + IMC resolved fraction; under ``modes``, per mode besides PID,
+        its median Delta-t, the fraction of PID's it removed, its median true jitter at rest,
+        that over PID's, its resolved fraction and flags.
     """
     by_case: Dict[Tuple[float, str], Dict[str, List]] = {}
     for step in analysis.steps:
@@ -295,20 +316,36 @@ def case_table(analysis: Analysis, plan_runs: Dict[int, CampaignRun]) -> List[Di
             run.controller, []).append(step)
     rows = []
     for (size, pattern), per in sorted(by_case.items()):
-        pid, imc = (summarize([s.metrics for s in per.get(c, [])],
-                              [s.aborted for s in per.get(c, [])],
-                              [s.faulted for s in per.get(c, [])]) for c in CONTROLLERS)
+        summaries = {c: summarize([s.metrics for s in steps], [s.aborted for s in steps],
+                                  [s.faulted for s in steps]) for c, steps in per.items()}
+        empty = summarize([])
+        pid, imc = summaries.get('pid', empty), summaries.get('pid+imc', empty)
         row: Dict[str, object] = {'size_m': size, 'pattern': pattern}
         row.update(compare_controllers(pid, imc))
         row['imc_resolved_fraction'] = imc['resolved_fraction']
         row['imc_steps_total'] = int(imc['steps'])
+        modes = {}
+        for c in CONTROLLER_MODES:
+            if c == 'pid' or c not in summaries:
+                continue
+            cmp = compare_controllers(pid, summaries[c])
+            jit = cmp['imc_true_jitter_rms_m']
+            ref = cmp['pid_true_jitter_rms_m']
+            modes[c] = {'median_delay_s': cmp['imc_median_delay_s'],
+                        'delay_removed_fraction': cmp['delay_removed_fraction'],
+                        'true_jitter_rms_m': jit,
+                        'jitter_over_pid': jit / ref if isinstance(jit, float) and isinstance(
+                            ref, float) and ref > 0.0 else math.nan,
+                        'resolved_fraction': summaries[c]['resolved_fraction'],
+                        'flags': cmp['flags']}
+        row['modes'] = modes
         rows.append(row)
     return rows
 
 
 def format_cases(rows: Sequence[Dict[str, object]], comparison: Optional[Dict[str, object]]
                  ) -> str:
-    """Render the per-case table in nm and ms: the IMC's gain next to its price."""
+    """Render the per-case table in nm and ms: each mode's gain next to its price."""
     lines = [f'{"case":>16} | {"PID dt ms":>9} | {"PID+IMC dt ms":>13} | {"removed":>7} | '
              f'{"PID jit nm":>10} | {"IMC jit nm":>10} | IMC resolved']
 
@@ -325,9 +362,46 @@ def format_cases(rows: Sequence[Dict[str, object]], comparison: Optional[Dict[st
                      f'{r["imc_resolved_fraction"] * 100:>5.0f} %{flag}')
     lines.append('(dt: median delta-t of the timed steps; jit: median true jitter at rest of '
                  'the carriage; FLAGGED: fewer than 3 timed steps per controller)')
+    if any(r.get('modes') for r in rows):
+        lines.append('')
+        lines.append(f'{"case":>16} | {"mode":>12} | {"dt ms":>7} | {"removed":>7} | '
+                     f'{"jit nm":>6} | {"x PID":>5} | resolved')
+        for r in rows:
+            for mode, m in r.get('modes', {}).items():
+                flag = ' FLAGGED' if m['flags'] else ''
+                lines.append(f'{r["size_m"] * 1e9:>5.0f} nm {r["pattern"]:>7} | {mode:>12} | '
+                             f'{num(m["median_delay_s"], 1e3, 7, 1)} | '
+                             f'{num(m["delay_removed_fraction"], 100.0, 6, 1)}% | '
+                             f'{num(m["true_jitter_rms_m"], 1e9, 6, 2)} | '
+                             f'{num(m["jitter_over_pid"], 1.0, 5, 2)} | '
+                             f'{m["resolved_fraction"] * 100:>5.0f} %{flag}')
+        lines.append("(removed: of PID's median delta-t in the same case; x PID: the true "
+                     "jitter at rest over PID's)")
     if comparison is not None:
         lines.append('all steps: ' + format_comparison(comparison))
     return '\n'.join(lines)
+
+
+def cases_html(rows: Sequence[Dict[str, object]]) -> str:
+    """Return the per-case table of every mode (delta-t next to the jitter) as HTML."""
+    def num(x: object, scale: float, digits: int) -> str:
+        return f'{x * scale:.{digits}f}' if isinstance(x, float) and math.isfinite(x) else '-'
+    cells = []
+    for r in rows:
+        pid = (f'<tr><td>{r["size_m"] * 1e9:.0f} nm {html.escape(str(r["pattern"]))}</td>'
+               f'<td>pid</td><td>{num(r["pid_median_delay_s"], 1e3, 1)}</td><td>0</td>'
+               f'<td>{num(r["pid_true_jitter_rms_m"], 1e9, 2)}</td><td>1.00</td></tr>')
+        cells.append(pid)
+        for mode, m in r.get('modes', {}).items():
+            cells.append(f'<tr><td></td><td>{html.escape(mode)}</td>'
+                         f'<td>{num(m["median_delay_s"], 1e3, 1)}</td>'
+                         f'<td>{num(m["delay_removed_fraction"], 100.0, 1)} %</td>'
+                         f'<td>{num(m["true_jitter_rms_m"], 1e9, 2)}</td>'
+                         f'<td>{num(m["jitter_over_pid"], 1.0, 2)}</td></tr>')
+    return ('<h2>Campaign: delta-t and jitter at rest per mode</h2><table><tr><th>case</th>'
+            '<th>controller</th><th>median delta-t [ms]</th><th>removed (of PID)</th>'
+            '<th>median true jitter at rest [nm]</th><th>jitter / PID</th></tr>'
+            + ''.join(cells) + '</table>')
 
 
 def write_report(run_dir: Path, plan_runs: Dict[int, CampaignRun],
@@ -352,10 +426,11 @@ def write_report(run_dir: Path, plan_runs: Dict[int, CampaignRun],
     for stem, data in images.items():
         (run_dir / f'{stem}.png').write_bytes(data)
     extra = identification_section(run, run_dir, out)
-    write_html(run_dir / 'report.html', analysis, timing, images, extra=extra.get('html', ''))
+    rows = case_table(analysis, plan_runs)
+    write_html(run_dir / 'report.html', analysis, timing, images,
+               extra=cases_html(rows) + extra.get('html', ''))
     data = report_data(analysis, timing)
     data.update({k: v for k, v in extra.items() if k != 'html'})
-    rows = case_table(analysis, plan_runs)
     plans = {str(k): v.label for k, v in plan_runs.items()}
     data['campaign'] = {'cases': rows, 'plans': plans}
     (run_dir / 'metrics.json').write_text(dump_json(data) + '\n', encoding='utf-8')
@@ -373,9 +448,13 @@ def run_campaign(args, out: TextIO = sys.stdout) -> int:
     """
     try:
         base = load_config(args.params)
+        if getattr(args, 'encoder', None):
+            base = with_overrides(base, {'shared.encoder.preset': args.encoder})
+        controllers = [c.strip() for c in getattr(args, 'controllers', ','.join(CONTROLLERS)
+                                                  ).split(',') if c.strip()]
         sizes = [float(s) for s in args.sizes.split(',') if s.strip()]
         patterns = [p.strip() for p in args.patterns.split(',') if p.strip()]
-        runs = campaign_runs(sizes, patterns, args.steps, args.dwell)
+        runs = campaign_runs(sizes, patterns, args.steps, args.dwell, controllers)
         for run in runs:  # refuse a bad plan before anything starts
             step_sizes(run.pattern, run.size_m, run.steps)
     except (AxisError, OSError, ValueError) as err:

@@ -1,6 +1,5 @@
 """
-The scheduled IMC observer filter (issue 18): a high cut-off while a move is under way, a low one
-at rest.
+The scheduled IMC observer filter (issue 18): a high cut-off in a move, a low one at rest.
 
 Two Butterworth filters run on the same modelling error, always, so either output is current
 when it takes over; the output is cross-faded between them, so the hand-over has no step: it

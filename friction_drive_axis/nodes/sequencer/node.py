@@ -34,6 +34,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
+from friction_drive_axis.core.config.controller import controller_mode_name, MODE_KEYS
 from friction_drive_axis.core.config.sequencer import SequencerConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.steps.report import (format_step_reply, in_position_text,
@@ -103,6 +104,7 @@ class StepSequencerNode(Node):
         self._last_sample_wall = None
         self._first_sample = threading.Event()
         self._controller_answered = False  # a parameter call reached the controller
+        self._mode_values: Dict[str, object] = {}  # the controller's MODE_KEYS, as last known
         self._answer_wait_over = False
         self._bad_samples = 0
         ns = self.get_namespace().rstrip('/')
@@ -281,7 +283,7 @@ class StepSequencerNode(Node):
         if not self._mode_client.service_is_ready():
             return
         done = threading.Event()
-        future = self._mode_client.call_async(GetParameters.Request(names=['imc.enabled']))
+        future = self._mode_client.call_async(GetParameters.Request(names=list(MODE_KEYS)))
         future.add_done_callback(lambda _: done.set())
         if not done.wait(MODE_QUERY_TIMEOUT_S):
             self._mode_client.remove_pending_request(future)
@@ -289,20 +291,24 @@ class StepSequencerNode(Node):
         values = future.result().values if future.result() is not None else []
         if future.result() is not None:
             self._controller_answered = True
-        if len(values) == 1:
-            self._set_mode(parameter_value_to_python(values[0]))
+        if len(values) == len(MODE_KEYS):
+            self._set_mode({k: parameter_value_to_python(v) for k, v in zip(MODE_KEYS, values)})
 
     def _on_parameter_event(self, event: ParameterEvent) -> None:
         if event.node != self._controller:
             return
-        for p in list(event.new_parameters) + list(event.changed_parameters):
-            if p.name == 'imc.enabled':
-                self._set_mode(parameter_value_to_python(p.value))
+        changed = {p.name: parameter_value_to_python(p.value)
+                   for p in list(event.new_parameters) + list(event.changed_parameters)
+                   if p.name in MODE_KEYS}
+        if changed:
+            self._set_mode(changed)
 
-    def _set_mode(self, imc_enabled: object) -> None:
-        if isinstance(imc_enabled, bool):
-            with self._lock:
-                self.core.controller_mode = 'pid+imc' if imc_enabled else 'pid'
+    def _set_mode(self, values: Dict[str, object]) -> None:
+        """Follow the controller's mode parameters (``MODE_KEYS``); name the mode they make."""
+        with self._lock:
+            self._mode_values.update(values)
+            if len(self._mode_values) == len(MODE_KEYS):
+                self.core.controller_mode = controller_mode_name(self._mode_values)
 
     # -- parameters ------------------------------------------------------------------------
     def _on_config(self, shared: SharedConfig, config: SequencerConfig) -> None:
