@@ -8,10 +8,10 @@ PID in the same mode), the median true jitter at rest, and the at-rest RMS error
 10 Hz load, and whether every run stayed within 1.5 steps of its targets at rest.
 """
 
-import sys
 from pathlib import Path
+import sys
 
-from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
+from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.simulation.study import run_case
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from friction_drive_axis.core.steps.summary import compare_controllers
