@@ -19,7 +19,7 @@ def run_json(capsys, argv):
 
 def test_json_output_has_config_steps_and_summary(capsys):
     out = run_json(capsys, ['--pattern', 'reverse', '--steps', '2', '--dwell', '0.4'])
-    assert out['config']['controller'] == 'pid+imc' and out['config']['rate_hz'] == 2000.0
+    assert out['config']['controller'] == 'pid+friction' and out['config']['rate_hz'] == 2000.0
     assert [s['direction'] for s in out['steps']] == [1, -1]
     assert all(s['resolved'] for s in out['steps'])
     assert out['summary']['median_delay_s'] < 0.03
@@ -88,7 +88,7 @@ def test_out_file_holds_exactly_the_closed_loop_run(tmp_path, capsys):
                       '--start', '0.1', '--seed', '7', '--no-nominal', '--out', str(out)])
     config = with_overrides(load_params_file(config_path('axis_sim.yaml')),
                             {'driver.plant.seed': 7})
-    expected = run(with_controller(config, 'pid+imc'),
+    expected = run(with_controller(config, 'pid+friction'),
                    make_plan(step_sizes('reverse', 25e-9, 3), 0.3, start_s=0.1))
     written = np.load(out)
     assert sorted(written.files) == sorted(SIGNALS)

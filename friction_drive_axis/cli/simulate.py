@@ -3,7 +3,8 @@
 
 Usage::
 
-    simulate [--config FILE] [--controller pid|pid+imc] [--pattern staircase|reverse|updown]
+    simulate [--config FILE] [--controller pid|pid+imc|pid+friction|...]
+             [--pattern staircase|reverse|updown]
              [--step 25e-9] [--steps 6] [--dwell 1.0] [--rate 2000] [--encoder 16nm|1nm]
              [--friction on|off] [--seed 1] [--no-nominal] [--no-compare] [--json]
              [--out FILE.npz|.csv]
@@ -28,7 +29,8 @@ from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.config.schema import to_flat
 from friction_drive_axis.core.control.tuning import TUNED_PID
-from friction_drive_axis.core.simulation.study import CaseResult, compare, CONTROLLERS, run_case
+from friction_drive_axis.core.simulation.study import (CaseResult, compare, CONTROLLERS,
+                                                       FRICTION_MODEL_OFF, run_case)
 from friction_drive_axis.core.steps.plans import make_plan, PATTERNS, step_sizes
 from friction_drive_axis.core.steps.summary import format_comparison, metrics_floor
 from friction_drive_axis.errors import AxisError
@@ -40,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser."""
     p = argparse.ArgumentParser(prog=PROG, description=__doc__.strip().splitlines()[0])
     p.add_argument('--config', help='ROS 2 parameters file (default: config/axis_sim.yaml)')
-    p.add_argument('--controller', choices=CONTROLLERS, default='pid+imc')
+    p.add_argument('--controller', choices=CONTROLLERS, default='pid+friction',
+                   help='controller mode (default: pid+friction, the shipped default)')
     p.add_argument('--pattern', choices=PATTERNS, help='step pattern (default: from config)')
     p.add_argument('--step', type=float, help='step size [m], e.g. 25e-9')
     p.add_argument('--steps', type=int, help='number of steps (updown: up, then as many down)')
@@ -54,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-nominal', action='store_true',
                    help='skip the frictionless run (no Delta-t)')
     p.add_argument('--no-compare', action='store_true',
-                   help='with pid+imc, skip the run of PID alone (no gain and price line)')
+                   help='skip the run of PID alone (no gain and price line)')
     p.add_argument('--json', action='store_true', help='print JSON instead of a table')
     p.add_argument('--out', help='write the per-tick arrays to FILE.npz or FILE.csv')
     return p
@@ -79,6 +82,8 @@ def apply_arguments(config: AxisConfig, args: argparse.Namespace) -> AxisConfig:
         overrides['shared.encoder.preset'] = args.encoder
     if args.friction is not None:
         overrides['driver.plant.friction.model'] = 'dahl' if args.friction == 'on' else 'none'
+        if args.friction == 'off':  # the stiffness integrator needs the pre-rolling spring
+            overrides.update(FRICTION_MODEL_OFF)
     if args.seed is not None:
         overrides['driver.plant.seed'] = args.seed
     return with_overrides(config, overrides)
@@ -167,7 +172,7 @@ def main(argv: Optional[List[str]] = None) -> int:
         case = run_case(config, plan, args.controller, with_nominal=not args.no_nominal)
         wall = time.perf_counter() - wall
         reference = None
-        if args.controller == 'pid+imc' and not args.no_compare:
+        if args.controller != 'pid' and not args.no_compare:
             reference = run_case(config, plan, 'pid', with_nominal=not args.no_nominal)
         if args.out:
             case.result.save(args.out)

@@ -89,7 +89,7 @@ def simulate(config: AxisConfig, plan: StepPlan,
     for step in plan.steps:
         schedule.push(step.time_ns, step.target_m)
     pending = 0.0
-    imc, pid, profile, exc = ctrl.imc, ctrl.pid, ctrl.profile, ctrl.excitation
+    imc, profile, exc = ctrl.imc, ctrl.profile, ctrl.excitation
     switches = sorted(excitations)
     for k in range(ticks):
         t_ns = k * period_ns
@@ -102,13 +102,13 @@ def simulate(config: AxisConfig, plan: StepPlan,
         if target is None:
             target = ctrl.target_m  # hold until the first set-point
         u = ctrl.update(y, target, plant.applied_force_n)
+        command_n[k] = u  # what the controller sends (its DAC noise shaping included)
         if delayed:
             u, pending = pending, u
         t_s[k] = ns_to_s(t_ns)
         y_m[k] = y
         target_m[k] = target
         reference_m[k] = target if profile.is_step else profile.position_m
-        command_n[k] = pid.output
         applied_n[k] = ctrl.applied_n
         a_pred[k], a_meas[k], e_f[k] = imc.a_pred, imc.a_meas, imc.error_filtered
         est[k], comp[k] = imc.estimate_n, imc.compensation_n
