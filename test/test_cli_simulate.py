@@ -57,7 +57,8 @@ def test_table_output(capsys):
     assert simulate.main(['--steps', '1', '--dwell', '0.3']) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()
-    assert lines[0].startswith('pid+imc at 2000 Hz (lockstep), Kp 0.236 N/um')
+    assert lines[0].startswith('pid+friction at 2000 Hz (lockstep), Kp 0.236 N/um')
+    assert 'IMC off, friction model sigma0 2 N/um' in lines[0] and 'DAC noise shaping' in lines[0]
     assert lines[1].split()[:3] == ['step', 'size', 't50'] and lines[2].split()[:2] == ['nm', 'ms']
     assert 'resolved' in out and 'median dt' in out and 'true jitter at rest' in out
     assert 'resolution floor' in out

@@ -30,7 +30,8 @@ from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.config.schema import to_flat
 from friction_drive_axis.core.control.tuning import TUNED_PID
 from friction_drive_axis.core.simulation.study import (CaseResult, compare, CONTROLLERS,
-                                                       FRICTION_MODEL_OFF, run_case)
+                                                       FRICTION_MODEL_OFF, run_case,
+                                                       with_controller)
 from friction_drive_axis.core.steps.plans import make_plan, PATTERNS, step_sizes
 from friction_drive_axis.core.steps.summary import format_comparison, metrics_floor
 from friction_drive_axis.errors import AxisError
@@ -92,7 +93,8 @@ def apply_arguments(config: AxisConfig, args: argparse.Namespace) -> AxisConfig:
 def config_summary(config: AxisConfig, controller: str) -> Dict[str, Any]:
     """Return the settings a reader of the output needs: gains, IMC, encoder, rate, plan."""
     noise, resolution = config.shared.encoder.effective
-    pid, imc = config.controller.pid, config.controller.imc
+    mode = with_controller(config, controller).controller
+    pid, imc, fr = mode.pid, mode.imc, mode.friction
     return {
         'controller': controller, 'rate_hz': config.shared.rate_hz,
         'clock_mode': config.shared.clock_mode, 'dac_bits': config.shared.dac_bits,
@@ -102,18 +104,39 @@ def config_summary(config: AxisConfig, controller: str) -> Dict[str, Any]:
         'kp_n_per_m': pid.kp_n_per_m, 'ki_n_per_m_s': pid.ki_n_per_m_s,
         'kd_n_s_per_m': pid.kd_n_s_per_m,
         'imc_cutoff_hz': imc.cutoff_hz, 'imc_order': imc.order,
-        'imc_model_input': imc.model_input,
+        'imc_model_input': imc.model_input, 'imc_enabled': imc.enabled,
+        'imc_rest_cutoff_hz': imc.rest_cutoff_hz,
+        'friction_feedforward': fr.feedforward,
+        'stiffness_integral_gain_n_per_m_s': fr.integral_gain_n_per_m_s,
+        'model_sigma0_n_per_m': fr.stiffness_n_per_m,
+        'model_rolling_resistance_n': fr.rolling_resistance_n,
+        'dac_noise_shaping': mode.dac_noise_shaping,
         'pattern': config.sequencer.pattern, 'step_size_m': config.sequencer.step_size_m,
         'steps': config.sequencer.steps, 'dwell_s': config.sequencer.dwell_s,
     }
+
+
+def _modes(c: Dict[str, Any]) -> str:
+    """Return the IMC and the friction model's settings in use, for people."""
+    parts = [f'IMC order {c["imc_order"]} at {c["imc_cutoff_hz"]:g} Hz'
+             + (f' ({c["imc_rest_cutoff_hz"]:g} Hz at rest)' if c['imc_rest_cutoff_hz'] else '')
+             + f' ({c["imc_model_input"]})' if c['imc_enabled'] else 'IMC off']
+    if c['friction_feedforward'] or c['stiffness_integral_gain_n_per_m_s']:
+        parts.append(f'friction model sigma0 {c["model_sigma0_n_per_m"] * 1e-6:.3g} N/um, F_r '
+                     f'{c["model_rolling_resistance_n"]:.3g} N (feed-forward '
+                     f'{"on" if c["friction_feedforward"] else "off"}, stiffness integrator '
+                     f'{c["stiffness_integral_gain_n_per_m_s"]:.3g} N/(m s))')
+    if c['dac_noise_shaping']:
+        parts.append('DAC noise shaping')
+    return ', '.join(parts)
 
 
 def format_config(c: Dict[str, Any]) -> str:
     """Return the run's configuration as one line for people."""
     return (f'{c["controller"]} at {c["rate_hz"]:g} Hz ({c["clock_mode"]}), Kp '
             f'{c["kp_n_per_m"] * 1e-6:.3g} N/um, Ki {c["ki_n_per_m_s"] * 1e-6:.3g} N/(um s), '
-            f'Kd {c["kd_n_s_per_m"] * 1e-3:.3g} kN s/m, IMC order {c["imc_order"]} at '
-            f'{c["imc_cutoff_hz"]:g} Hz ({c["imc_model_input"]}), encoder {c["encoder_preset"]} '
+            f'Kd {c["kd_n_s_per_m"] * 1e-3:.3g} kN s/m, {_modes(c)}, encoder '
+            f'{c["encoder_preset"]} '
             f'(sigma {c["encoder_noise_std_m"] * 1e9:.3g} nm, counts '
             f'{c["encoder_resolution_m"] * 1e9:g} nm), {c["dac_bits"]}-bit DAC, friction '
             f'{c["friction"]}, seed {c["seed"]}')
