@@ -31,7 +31,7 @@ def plan(pattern, size, steps=6):
 
 @pytest.fixture(scope='module')
 def studies():
-    return {case: {c: run_case(CONFIG, plan(*case), c) for c in ('pid', 'pid+imc')}
+    return {case: {c: run_case(CONFIG, plan(*case), c) for c in ('pid', 'pid+imc', 'pid+friction')}
             for case in CASES}
 
 
@@ -45,6 +45,17 @@ def test_pid_shows_the_delay_and_imc_removes_it(studies, case):
     # the price: the carriage itself jitters more at rest (1.9 against 0.8 nm RMS)
     assert c['imc_true_jitter_rms_m'] > 1.5 * c['pid_true_jitter_rms_m']
     assert c['true_delay_removed_fraction'] >= 0.90  # the true position agrees
+
+
+@pytest.mark.parametrize('case', CASES, ids=[f'{p}-{s * 1e9:.0f}nm' for p, s in CASES])
+def test_the_shipped_default_removes_the_delay_without_the_imcs_jitter(studies, case):
+    # issue 18: >= 95 % of PID's delta-t removed, true jitter at rest <= 1.2 x PID's
+    pid, quiet = studies[case]['pid'], studies[case]['pid+friction']
+    c = compare(pid, quiet)
+    assert c['flags'] == [] and c['delay_removed_fraction'] >= 0.95
+    assert c['true_delay_removed_fraction'] >= 0.95
+    assert c['imc_true_jitter_rms_m'] <= 1.2 * c['pid_true_jitter_rms_m']
+    assert all(m.resolved for m in quiet.metrics)
 
 
 @pytest.mark.parametrize('case', CASES, ids=[f'{p}-{s * 1e9:.0f}nm' for p, s in CASES])
