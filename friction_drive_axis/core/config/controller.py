@@ -56,12 +56,13 @@ class ImcConfig(Section):
     rest_cutoff_hz: float = param(0.0, 'Scheduled IMC: cut-off at rest; cutoff_hz is used '
                                   'while a move is under way (0 = no scheduling)', unit='Hz',
                                   low=0.0, high=1e5)
-    move_hold_s: float = param(0.15, 'Scheduled IMC: time after a target change during which '
-                               'the move cut-off is held', unit='s', low=0.0, high=10.0)
-    blend_up_s: float = param(0.002, 'Scheduled IMC: cross-fade time rest -> move', unit='s',
-                              low=0.0, high=1.0)
-    blend_down_s: float = param(0.05, 'Scheduled IMC: cross-fade time move -> rest', unit='s',
-                                low=0.0, high=1.0)
+    move_hold_s: float = param(
+        0.15, 'Scheduled IMC: time after a target change during which the move cut-off is held',
+        unit='s', low=0.0, high=10.0)
+    blend_up_s: float = param(
+        0.002, 'Scheduled IMC: cross-fade time rest -> move', unit='s', low=0.0, high=1.0)
+    blend_down_s: float = param(
+        0.05, 'Scheduled IMC: cross-fade time move -> rest', unit='s', low=0.0, high=1.0)
 
 
 @dataclass(frozen=True)
