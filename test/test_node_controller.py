@@ -10,6 +10,7 @@ whole run equals an offline loop with the same changes applied before one tick e
 
 import math
 
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.simulation.closed_loop import simulate
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
@@ -161,6 +162,7 @@ def test_changes_wait_for_the_next_sample_boundary():
 @pytest.mark.slow
 def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_graph):
     config = nh.axis_config({
+        **{f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()},
         'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
         'driver.watchdog_timeout_s': 5.0, 'driver.plant.seed': 11})
     plan = make_plan(step_sizes('reverse', 25e-9, 4), 0.5, start_s=0.1)
@@ -189,6 +191,9 @@ def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_gra
     assert not result.successful
     assert 'imc.cutoff_hz' in result.reason and 'rate_hz / 4 = 500.0' in result.reason
     assert client.get_parameters(node, ['imc.cutoff_hz'])['imc.cutoff_hz'] == 300.0
+    # a quiet mode's parameter against the core's rule: the stiffness integrator's pole
+    result = client.set_parameters(node, {'friction.integral_gain_n_per_m_s': 3e9})[0]
+    assert not result.successful and 'friction.integral_gain_n_per_m_s' in result.reason
     after(400)
     # 2. an accepted change of the same parameter; 3. ~/set_imc; 4. ~/reset
     assert client.set_parameters(node, {'imc.cutoff_hz': 200.0})[0].successful
