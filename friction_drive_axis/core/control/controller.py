@@ -5,8 +5,12 @@ One call per servo sample, ``update(y, target) -> force``, in this order:
 
 1. reference ``r`` (and its velocity/acceleration for feed-forward) toward the target,
 2. IMC: modelling error from ``y`` and the previously applied commands -> compensation,
-3. PID on ``r - y`` with the compensation added before the output clamp,
-4. the applied force is predicted exactly as the DAC will quantise it and fed to the IMC model.
+3. PID on ``r - y`` with the compensation added before the output clamp, and (issue 18) the
+   friction model's feed-forward and stiffness integrator
+   (:class:`~friction_drive_axis.core.control.friction_comp.FrictionCompensator`),
+4. optionally the DAC's last quantisation error added (noise shaping); the applied force is
+   predicted exactly as the DAC will quantise it and fed to the IMC model (less the friction
+   feed-forward, which the model explains).
 
 An excitation started with :meth:`start_excitation` (``~/excite``) is added, sample by sample,
 to the force output (inside the clamp; the IMC model sees it as a known input through the
