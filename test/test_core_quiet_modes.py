@@ -92,7 +92,7 @@ def test_engaging_the_imc_suspends_the_stiffness_integrator_bumplessly():
     loop.run(2000, 25e-9)
     assert loop.ctrl.imc.engaged and loop.ctrl.friction.stiffness_i_n == 0.0
     jump, before = step_at(loop.u, 3000)
-    assert jump <= max(2e-4, before), (jump, before)
+    assert jump <= before, (jump, before)
     loop.ctrl.set_imc(False)
     loop.run(2000, 25e-9)
     assert loop.ctrl.friction.stiffness_i_n != 0.0  # running again, from zero
@@ -111,7 +111,7 @@ def test_switching_a_mode_on_and_off_at_rest_is_bumpless(name, base):
     loop.run(2500, 50e-9)
     for k in (3000, 6000):
         jump, before = step_at(loop.u, k)
-        assert jump <= max(2e-4, before), (k, jump, before)
+        assert jump <= before, (k, jump, before)
     if base == 'pid+imc':  # (PID alone is still creeping toward the target: no bump either)
         assert np.max(np.abs(np.array(loop.x[2500:]) - 50e-9)) < 1e-9
 
@@ -141,7 +141,7 @@ def test_the_scheduled_hand_overs_have_no_deterministic_step():
     hold = round(loop.cfg.controller.imc.move_hold_s * 2000)
     for k0 in (2000, 4000, 6000):  # move -> rest, after the hold; the step itself is a move
         jump, before = step_at(loop.u, k0 + hold + 1)
-        assert jump <= max(2e-4, before)
+        assert jump <= before, (k0, jump, before)
 
 
 @pytest.mark.parametrize('name', NEW_MODES)
