@@ -4,6 +4,7 @@ import copy
 from dataclasses import fields
 import math
 
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.config.params_file import with_overrides
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepMetrics, TRUE_FIELDS
 from friction_drive_axis.core.steps.report import (format_length, format_step_reply,
@@ -36,7 +37,7 @@ def full_analysis(axis: Axis, reports):
 @pytest.fixture(scope='module')
 def stepped_axis():
     """Axis after a forward then a reverse step (PID + IMC, friction, 16 nm encoder)."""
-    axis = Axis(config())
+    axis = Axis(config(**{f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()}))
     axis.run(0.1)
     start = axis.seq.current_setpoint_m()
     forward = axis.start('start_step', +1)
