@@ -54,7 +54,7 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     # every step's live metrics (the sequencer) equal the ones recomputed from the bag
     differing = [(st['plan_id'], st['step_id'], st['mismatches']) for st in metrics['steps']
                  if not st['matches_live']]
-    assert metrics['live_comparison']['steps_with_live_metrics'] == 4
+    assert metrics['live_comparison']['steps_with_live_metrics'] == 6  # 2 steps x 3 modes
     assert not differing, f'{differing}\n{text[-3000:]}'
     html = (run / 'report.html').read_text()
     assert html.count('data:image/png;base64,') >= len(FIGURES)

@@ -144,7 +144,7 @@ def test_stale_feedback_freezes_and_resumes_without_a_jump():
 
 
 def test_changes_wait_for_the_next_sample_boundary():
-    h = Harness()
+    h = Harness(**{f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()})
     h.loop.on_enabled(True)
     h.tick()
     new = h.config.controller.replace(pid=h.config.controller.pid.replace(kp_n_per_m=1e5))

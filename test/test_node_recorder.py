@@ -194,7 +194,8 @@ def test_lockstep_run_recomputed_from_the_bag_equals_the_live_metrics(
         expected = jsonable(want.metrics.as_dict())
         for name in COMPARED_FIELDS:
             assert got[name] == expected[name], (name, got[name], expected[name])
-        assert got['delay_s'] is not None and got['delay_s'] > 0.0  # Delta-t re-simulated
+        # Delta-t re-simulated (the default pid+friction removes it: |dt| of a sample or two)
+        assert got['delay_s'] is not None and abs(got['delay_s']) < 0.005
     # from the events too: every step matches what the sequencer reported
     assert analyze_bag.main([str(bag), '--json', '--no-nominal']) == 0
     events_report = json.loads(capsys.readouterr().out)

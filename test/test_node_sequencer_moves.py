@@ -1,6 +1,10 @@
 """The step sequencer's single moves and replies on the simulated axis (no ROS)."""
 
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from sequencer_axis import Axis, config, PERIOD_NS
+
+#: PID + IMC, whose 1 um step overshoots ~70 nm (the default pid+friction: ~6 nm either way)
+IMC = {f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()}
 
 
 def test_move_to_goes_to_the_absolute_target():
@@ -18,7 +22,7 @@ def test_move_to_goes_to_the_absolute_target():
 def test_a_far_move_to_approaches_on_the_profile_with_less_overshoot():
     """A 1 um ~/move_to: the set-point carries the move profile; a step overshoots more."""
     def move(**overrides):
-        axis = Axis(config(**overrides))
+        axis = Axis(config(**IMC, **overrides))
         axis.run(0.05)
         started = axis.start('start_move', 1e-6)
         done = axis.until_finished()

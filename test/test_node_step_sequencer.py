@@ -184,7 +184,7 @@ def test_run_of_a_reverse_plan_publishes_four_step_events(axis):
     assert np.all(np.diff(stamps) == 600 * PERIOD_NS)
     assert [r.window_end_ns for r in reports] == stamps[1:] + [stamps[-1] + 600 * PERIOD_NS]
     for r in reports:
-        assert r.controller == 'pid+imc'
+        assert r.controller == 'pid+friction'  # the shipped default, named by its parameters
         assert r.metrics.resolved and r.in_position and not (r.timed_out or r.aborted)
         assert math.isfinite(r.metrics.settling_time_s)
         assert (r.samples, r.missing_samples) == (600, 0)  # every sample of every window
