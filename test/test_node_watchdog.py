@@ -23,6 +23,7 @@ Timing assertions and their tolerances:
 
 import time
 
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 import node_helpers as nh
 import numpy as np
 import pytest
@@ -51,7 +52,9 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
                              # act 2 or more samples late, which leaves PID + IMC 10-30 nm RMS
                              # (README, defaults per mode); PID alone holds to ~4 nm. This
                              # test is about the watchdog, so realtime runs the PID alone.
-                             'controller.imc.enabled': mode == 'lockstep'})
+                             # (and the default pid+friction: issue 18, its realtime is open)
+                             **{f'controller.{k}': v for k, v in CONTROLLER_MODES[
+                                 'pid+imc' if mode == 'lockstep' else 'pid'].items()}})
     period_s = config.shared.dt_s
     noise_m = config.shared.encoder.effective[0]
     params = nh.write_config(config, ros_graph.work_dir / f'{mode}.yaml')

@@ -30,7 +30,11 @@ def test_two_namespaced_axes_run_side_by_side_without_crosstalk(ros_graph):
                                  # a process on a loaded CI host can stall for 0.3-0.8 s;
                                  # the watchdog is not what is tested here
                                  'driver.watchdog_timeout_s': 2.0,
+                                 # PID alone (CONTROLLER_MODES['pid'])
                                  'controller.imc.enabled': False,
+                                 'controller.friction.feedforward': False,
+                                 'controller.friction.integral_gain_n_per_m_s': 0.0,
+                                 'controller.dac_noise_shaping': False,
                                  'driver.plant.seed': seed})
         params = nh.write_config(config, ros_graph.work_dir / f'{ns[1:]}.yaml')
         ros_graph.spawn('controller', params, namespace=ns)
