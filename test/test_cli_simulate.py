@@ -19,7 +19,7 @@ def run_json(capsys, argv):
 
 def test_json_output_has_config_steps_and_summary(capsys):
     out = run_json(capsys, ['--pattern', 'reverse', '--steps', '2', '--dwell', '0.4'])
-    assert out['config']['controller'] == 'pid+imc' and out['config']['rate_hz'] == 2000.0
+    assert out['config']['controller'] == 'pid+friction' and out['config']['rate_hz'] == 2000.0
     assert [s['direction'] for s in out['steps']] == [1, -1]
     assert all(s['resolved'] for s in out['steps'])
     assert out['summary']['median_delay_s'] < 0.03
@@ -57,7 +57,8 @@ def test_table_output(capsys):
     assert simulate.main(['--steps', '1', '--dwell', '0.3']) == 0
     out = capsys.readouterr().out
     lines = out.splitlines()
-    assert lines[0].startswith('pid+imc at 2000 Hz (lockstep), Kp 0.236 N/um')
+    assert lines[0].startswith('pid+friction at 2000 Hz (lockstep), Kp 0.236 N/um')
+    assert 'IMC off, friction model sigma0 2 N/um' in lines[0] and 'DAC noise shaping' in lines[0]
     assert lines[1].split()[:3] == ['step', 'size', 't50'] and lines[2].split()[:2] == ['nm', 'ms']
     assert 'resolved' in out and 'median dt' in out and 'true jitter at rest' in out
     assert 'resolution floor' in out
@@ -88,7 +89,7 @@ def test_out_file_holds_exactly_the_closed_loop_run(tmp_path, capsys):
                       '--start', '0.1', '--seed', '7', '--no-nominal', '--out', str(out)])
     config = with_overrides(load_params_file(config_path('axis_sim.yaml')),
                             {'driver.plant.seed': 7})
-    expected = run(with_controller(config, 'pid+imc'),
+    expected = run(with_controller(config, 'pid+friction'),
                    make_plan(step_sizes('reverse', 25e-9, 3), 0.3, start_s=0.1))
     written = np.load(out)
     assert sorted(written.files) == sorted(SIGNALS)
