@@ -21,6 +21,8 @@ CONSOLE_SCRIPTS = [
     'recorder = friction_drive_axis.nodes.entry_points:recorder',
     'analyze_bag = friction_drive_axis.cli.analyze_bag:main',
     'axis_container = friction_drive_axis.nodes.entry_points:axis_container',
+    'study = friction_drive_axis.cli.study:main',
+    'tune = friction_drive_axis.cli.tune:main',
 ]
 
 # ---------------------------------------------------------------------------------------------
@@ -31,9 +33,10 @@ CONSOLE_SCRIPTS = [
 # ---------------------------------------------------------------------------------------------
 COMPILED_MODULES = ['core.plant.actuator', 'core.plant.encoder', 'core.plant.friction',
                     'core.plant.model', 'core.control.controller', 'core.control.filters',
-                    'core.control.imc', 'core.control.pid', 'core.control.playout',
-                    'core.control.reference', 'core.control.setpoints',
-                    'core.simulation.closed_loop', 'timebase']
+                    'core.control.excitation', 'core.control.imc', 'core.control.pid',
+                    'core.control.playout', 'core.control.reference', 'core.control.nominal',
+                    'core.control.scheduled', 'core.control.friction_comp',
+                    'core.control.setpoints', 'core.simulation.closed_loop', 'timebase']
 
 
 def compiled_extensions():

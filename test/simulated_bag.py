@@ -5,7 +5,8 @@ The same topics, types, stamps and layouts the nodes publish (``friction_drive_a
 ``joint_states`` and ``joint_command`` per tick, ``controller_state`` with the simulated internal
 signals (P, I, D and feed-forward terms are not kept by the simulation and are ``nan``),
 ``setpoint`` ahead of each step, ``/clock``, one ``step_events`` message per step with the
-metrics the sequencer computes (:func:`~friction_drive_axis.core.steps.report.step_event_values`),
+metrics the sequencer computes (:func:`~friction_drive_axis.core.steps.report.step_event_values`)
+and its numeric twin on ``step_results``,
 the simulated backend's ``axis_driver/sim/true_state`` (unless ``true_state=False``) and the
 configuration records. Receive times are the stamps plus a fixed latency.
 
@@ -15,7 +16,7 @@ For analysis tests, benchmarks and for trying ``analyze_bag`` / Foxglove without
 
 from dataclasses import replace
 from pathlib import Path
-from typing import List, Optional
+from typing import List, Optional, Sequence, Tuple
 
 from friction_drive_axis import interface
 from friction_drive_axis.bag.bag_folder import Recording
@@ -32,7 +33,8 @@ from friction_drive_axis.core.simulation.closed_loop import simulate, Simulation
 from friction_drive_axis.core.simulation.study import with_controller
 from friction_drive_axis.core.steps.metrics import analyze_steps, StepWindow
 from friction_drive_axis.core.steps.plans import StepPlan
-from friction_drive_axis.core.steps.report import step_event_values, StepReport
+from friction_drive_axis.core.steps.report import (step_event_values, STEP_RESULT_FIELDS,
+                                                   step_result_values, StepReport)
 from friction_drive_axis.core.steps.windows import lead_ns
 from friction_drive_axis.interface import CONTROLLER_STATE_FIELDS as STATE_FIELDS
 from friction_drive_axis.nodes.messages import diagnostic_array
@@ -46,7 +48,8 @@ _STATE_SIGNALS = {'target_m': 'target_m', 'reference_m': 'reference_m', 'positio
                   'imc_a_pred_m_s2': 'imc_a_pred_m_s2', 'imc_a_meas_m_s2': 'imc_a_meas_m_s2',
                   'imc_error_filtered_m_s2': 'imc_error_filtered_m_s2',
                   'imc_estimate_n': 'imc_estimate_n', 'imc_compensation_n': 'imc_compensation_n',
-                  'output_n': 'command_n', 'applied_n': 'applied_n'}
+                  'output_n': 'command_n', 'applied_n': 'applied_n',
+                  'excitation_n': 'excitation_n', 'excitation_m': 'excitation_m'}
 
 
 def step_reports(config: AxisConfig, plan: StepPlan, result: SimulationResult, controller: str,
@@ -71,6 +74,7 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
                         controller: str = 'pid+imc', namespace: str = interface.DEFAULT_NAMESPACE,
                         recorder: Optional[RecorderConfig] = None, latency_ns: int = 150_000,
                         events: bool = True, params_text: Optional[str] = None,
+                        excitations: Sequence[Tuple[int, bool]] = (),
                         true_state: bool = True) -> SimulationResult:
     """
     Simulate ``plan`` and write it as a bag folder at ``path`` (which must not exist).
@@ -84,12 +88,13 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     :param latency_ns: receive time minus stamp of every message.
     :param events: write ``step_events`` (else only the signals and set-points).
     :param params_text: the parameters-file text to store (default: the config, dumped).
+    :param excitations: ``(time_ns, start)`` of the controller's excitation (``~/excite``).
     :param true_state: write the true state, as a sim driver with ``publish_true_state`` does.
     :returns: the simulation.
     """
     cfg = with_overrides(with_controller(config, controller),
                          {'sequencer.dwell_s': ns_to_s(plan.dwell_ns)})
-    result = simulate(cfg, plan)
+    result = simulate(cfg, plan, excitations)
     definitions = MessageDefinitions()
     recording = Recording(Path(path), recorder or RecorderConfig(), definitions, 'jazzy')
     text = params_text or yaml.safe_dump(to_params_tree(cfg), sort_keys=False)
@@ -113,6 +118,7 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
     setpoints = topic(interface.SETPOINT, latched)
     clock = topic(interface.CLOCK)
     step_events = topic(interface.STEP_EVENTS, latched) if events else None
+    step_results = topic(interface.STEP_RESULTS, latched) if events else None
     truth = topic(interface.SIM_TRUE_STATE_IN_NAMESPACE, ticked=True) if true_state else None
     joint = [cfg.shared.joint_name]
     signals = result.signals
@@ -150,11 +156,19 @@ def write_simulated_bag(path: Path, config: AxisConfig, plan: StepPlan,
         while due and due[0][0][0] <= t:
             report = due.pop(0)[1]
             recording.write(step_events, _event(report, ns), log)
+            recording.write(step_results, _results(report), log)
     end_log = result.ticks * period + latency_ns
     for _, report in due:  # the last window closes after the last tick
         recording.write(step_events, _event(report, ns), end_log)
+        recording.write(step_results, _results(report), end_log)
     recording.close()
     return result
+
+
+def _results(report: StepReport) -> bytes:
+    """Return the serialized step_results record of a report, as the sequencer publishes it."""
+    return encode_joint_state(report.command_stamp_ns, STEP_RESULT_FIELDS,
+                              step_result_values(report))
 
 
 def _event(report: StepReport, ns: str) -> bytes:

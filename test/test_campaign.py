@@ -9,6 +9,7 @@ metrics.json must show the IMC removing at least 90 % of PID's median pre-rollin
 import json
 
 from friction_drive_axis.cli import processes
+from layout_refs import check_against_bag
 import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -21,7 +22,7 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     proc = ros_graph.spawn([processes.find_executable('bringup'), '--campaign', '--localhost',
                             '--sizes', '25e-9', '--patterns', 'reverse', '--steps', '2',
                             '--dwell', '1.0', '--out', str(out), '--namespace', '/axis_demo'])
-    code = proc.wait(timeout=240)
+    code = proc.wait(timeout=360)
     text = ros_graph.output(proc)
     assert code == 0, text[-3000:]
     runs = list(out.iterdir())
@@ -32,6 +33,11 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
         assert (run / name).is_file() and (run / name).stat().st_size > 0, name
     metrics = json.loads((run / 'metrics.json').read_text())
     assert metrics['delay_removed_fraction'] >= 0.90
+    # the shipped Foxglove and PlotJuggler layouts plot what the demo's bag holds
+    counts = check_against_bag(run / 'campaign.mcap', namespace='/axis_demo')
+    # one numeric record per step event (the identification phase's steps included)
+    assert counts['/axis_demo/step_results'] == \
+        metrics['bag']['topics']['/axis_demo/step_events']['count'] >= len(metrics['steps'])
     summary = metrics['summary']
     assert summary['pid']['median_delay_s'] >= 0.100
     assert summary['pid+imc']['resolved_fraction'] == 1.0
@@ -54,12 +60,27 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     # every step's live metrics (the sequencer) equal the ones recomputed from the bag
     differing = [(st['plan_id'], st['step_id'], st['mismatches']) for st in metrics['steps']
                  if not st['matches_live']]
-    assert metrics['live_comparison']['steps_with_live_metrics'] == 4
+    assert metrics['live_comparison']['steps_with_live_metrics'] == 6  # 2 steps x 3 modes
     assert not differing, f'{differing}\n{text[-3000:]}'
     html = (run / 'report.html').read_text()
     assert html.count('data:image/png;base64,') >= len(FIGURES)
-    assert 'IMC removes' in text and '[campaign] run 2/2: pid+imc' in text
+    assert 'IMC removes' in text and '[campaign] run 2/3: pid+imc' in text
+    # the shipped default through the ROS loop: the delay removed without the IMC's jitter
+    quiet = case['modes']['pid+friction']
+    assert quiet['delay_removed_fraction'] >= 0.90
+    assert quiet['true_jitter_rms_m'] < case['imc_true_jitter_rms_m']
+    assert 'pid+friction' in metrics['summary'] and 'delta-t and jitter at rest per mode' in html
     assert 'IMC jit nm' in text and 'for a true jitter at rest of' in text
+    # the identification phase: the plant FRF (nm, two bands; um) and the friction
+    assert [f['injection'] for f in metrics['frf']] == ['force'] * 3
+    small, large = metrics['frf'][0], metrics['frf'][2]
+    assert small['motion_rms_m'] < 20e-9 < 1e-6 < large['motion_rms_m']
+    assert small['plant_vs_sigma0']['median_abs_db'] < 1.0
+    friction = metrics['friction']
+    assert abs(friction['sigma0_n_per_m'] / friction['configured_sigma0_n_per_m'] - 1) < 0.1
+    assert friction['rolling_resistance_identified']
+    assert 'Frequency response' in html and 'Friction identification' in html
+    assert (run / 'frf.png').stat().st_size > 10_000
 
 
 def test_an_interrupted_campaign_says_so_reports_what_it_recorded_and_cleans_up(
@@ -73,7 +94,8 @@ def test_an_interrupted_campaign_says_so_reports_what_it_recorded_and_cleans_up(
     ros_graph.env['TMPDIR'] = str(scratch)  # where the campaign's temporary folders go
     proc = ros_graph.spawn([processes.find_executable('bringup'), '--campaign', '--localhost',
                             '--sizes', '25e-9', '--patterns', 'reverse', '--steps', '4',
-                            '--dwell', '1.0', '--out', str(out), '--namespace', '/axis_cut'],
+                            '--dwell', '1.0', '--out', str(out), '--namespace', '/axis_cut',
+                            '--no-identify'],
                            own_group=True)
     deadline = time.monotonic() + 180
     while 'pid 25 nm reverse step 1/4' not in ros_graph.output(proc):

@@ -10,6 +10,7 @@ whole run equals an offline loop with the same changes applied before one tick e
 
 import math
 
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.simulation.closed_loop import simulate
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
@@ -143,7 +144,7 @@ def test_stale_feedback_freezes_and_resumes_without_a_jump():
 
 
 def test_changes_wait_for_the_next_sample_boundary():
-    h = Harness()
+    h = Harness(**{f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()})
     h.loop.on_enabled(True)
     h.tick()
     new = h.config.controller.replace(pid=h.config.controller.pid.replace(kp_n_per_m=1e5))
@@ -161,6 +162,7 @@ def test_changes_wait_for_the_next_sample_boundary():
 @pytest.mark.slow
 def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_graph):
     config = nh.axis_config({
+        **{f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()},
         'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
         'driver.watchdog_timeout_s': 5.0, 'driver.plant.seed': 11})
     plan = make_plan(step_sizes('reverse', 25e-9, 4), 0.5, start_s=0.1)
@@ -189,6 +191,9 @@ def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_gra
     assert not result.successful
     assert 'imc.cutoff_hz' in result.reason and 'rate_hz / 4 = 500.0' in result.reason
     assert client.get_parameters(node, ['imc.cutoff_hz'])['imc.cutoff_hz'] == 300.0
+    # a quiet mode's parameter against the core's rule: the stiffness integrator's pole
+    result = client.set_parameters(node, {'friction.integral_gain_n_per_m_s': 3e9})[0]
+    assert not result.successful and 'friction.integral_gain_n_per_m_s' in result.reason
     after(400)
     # 2. an accepted change of the same parameter; 3. ~/set_imc; 4. ~/reset
     assert client.set_parameters(node, {'imc.cutoff_hz': 200.0})[0].successful
@@ -229,3 +234,37 @@ def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_gra
     assert abs(command[k] - command[k - 1]) < 1.0
     assert math.isclose(table[k, TARGET], final['y_m'][k], abs_tol=1e-15)
     assert np.ptp(final['y_m'][k:k + 200]) < 30e-9
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_excite_is_refused_while_a_step_runs_then_recorded_in_controller_state(ros_graph):
+    config = nh.axis_config({
+        'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
+        'driver.watchdog_timeout_s': 5.0, 'controller.excitation.duration_s': 0.5})
+    plan = make_plan(step_sizes('reverse', 25e-9, 2), 0.3, start_s=0.1)
+    run = nh.start_lockstep_run(ros_graph, config, plan, 'excite.yaml', ('controller_state',))
+    client, records = run.client, run.recorders['controller_state']
+    node = f'{nh.NS}/axis_controller'
+    assert client.spin_until(lambda: len(records) > 0, 60.0)
+    reply = nh.set_bool(client, f'{node}/excite', True)  # the plan's steps are still to come
+    assert not reply.success
+    assert 'refused: the reference is moving' in reply.message, reply.message
+    last_step_ns = plan.steps[-1].time_ns
+    quiet_ns = round(config.controller.excitation.quiet_s * 1e9)
+    assert client.spin_until(
+        lambda: (records.last_stamp_ns() or 0) > last_step_ns + quiet_ns + 50_000_000, 60.0)
+    reply = nh.set_bool(client, f'{node}/excite', True)
+    assert reply.success, reply.message
+    assert 'multisine' in reply.message
+    exc = CONTROLLER_STATE_FIELDS.index('excitation_n')
+    cursor = {'at': len(records), 'found': False}
+
+    def excited() -> bool:  # every record since the reply: it may have played out already
+        new = records.messages(cursor['at'])
+        cursor['at'] += len(new)
+        cursor['found'] = cursor['found'] or any(m.position[exc] != 0.0 for m in new)
+        return cursor['found']
+    assert client.spin_until(excited, 60.0), (
+        f'no excitation recorded; controller: {run.diagnostics.latest(node)}\n'
+        + ros_graph.output(run.controller)[-2000:] + ros_graph.output(run.driver)[-2000:])

@@ -15,12 +15,15 @@ at the start of period k + 1 (one period late: it cannot act in the period of it
 or later with :class:`LateCommands` (``simulate --late``): two periods late with probability
 ``two``, three with ``three``, seeded on its own; delivery is in order (one reliable channel), so
 command k never arrives before command k - 1.
+
+``excitations`` start and stop the controller's excitation at given times, as ``~/excite``
+does at a sample boundary (a start the controller would refuse raises with its reason).
 """
 
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Deque, Dict, List, Optional, Tuple, Union
+from typing import Deque, Dict, List, Optional, Sequence, Tuple, Union
 
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.control.controller import AxisController
@@ -28,13 +31,14 @@ from friction_drive_axis.core.control.playout import CommandPlayout
 from friction_drive_axis.core.control.setpoints import SetpointSchedule
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.steps.plans import StepPlan
+from friction_drive_axis.errors import CommandRejectedError
 from friction_drive_axis.timebase import ns_to_s
 import numpy as np
 
 #: per-tick signals of a :class:`SimulationResult`, in file column order
 SIGNALS = ('t_s', 'y_m', 'target_m', 'reference_m', 'command_n', 'applied_n', 'x_true_m',
            'v_true_m_s', 'imc_a_pred_m_s2', 'imc_a_meas_m_s2', 'imc_error_filtered_m_s2',
-           'imc_estimate_n', 'imc_compensation_n', 'friction_n')
+           'imc_estimate_n', 'imc_compensation_n', 'friction_n', 'excitation_n', 'excitation_m')
 
 
 @dataclass
@@ -102,6 +106,7 @@ class LateCommands:
 
 
 def simulate(config: AxisConfig, plan: StepPlan,
+             excitations: Sequence[Tuple[int, bool]] = (),
              late: Optional[LateCommands] = None) -> SimulationResult:
     """
     Run the closed loop from t = 0 to the end of the plan.
@@ -109,6 +114,9 @@ def simulate(config: AxisConfig, plan: StepPlan,
     :param config: the whole axis configuration (plant from the driver section, controller from
         the controller section, shared servo rate, DAC and encoder).
     :param plan: absolute step times and targets.
+    :param excitations: ``(time_ns, start)``: the configured excitation is started (True) or
+        faded out (False) at the sample boundary of the first tick at or after ``time_ns``.
+    :raises CommandRejectedError: an excitation start the controller refuses (its reason).
     :param late: commands later than one period (realtime only; None: every one on time).
     :raises ValueError: late commands in lockstep (the driver waits for each command there).
     """
@@ -126,12 +134,13 @@ def simulate(config: AxisConfig, plan: StepPlan,
     limit_n = min(config.driver.force_limit_n, shared.force_max_n)
     cols = {name: [0.0] * ticks for name in SIGNALS}
     (t_s, y_m, target_m, reference_m, command_n, applied_n, x_true_m, v_true_m_s, a_pred, a_meas,
-     e_f, est, comp, fric) = [cols[name] for name in SIGNALS]
+     e_f, est, comp, fric, exc_n, exc_m) = [cols[name] for name in SIGNALS]
     schedule = SetpointSchedule()
     for step in plan.steps:
         schedule.push(step.time_ns, step.target_m)
     pending = 0.0
-    imc, pid, profile = ctrl.imc, ctrl.pid, ctrl.profile
+    imc, profile, exc = ctrl.imc, ctrl.profile, ctrl.excitation
+    switches = sorted(excitations)
     for k in range(ticks):
         t_ns = k * period_ns
         if playout is not None:  # the driver's cycle: take what arrived, pick, publish
@@ -143,10 +152,13 @@ def simulate(config: AxisConfig, plan: StepPlan,
         y = plant.output()
         if k == 0:
             ctrl.reset(y)
+        while switches and switches[0][0] <= t_ns:
+            _switch(ctrl, switches.pop(0)[1], t_ns)
         target = schedule.advance(t_ns)
         if target is None:
             target = ctrl.target_m  # hold until the first set-point
         u = ctrl.update(y, target, plant.applied_force_n)
+        command_n[k] = u  # what the controller sends (its DAC noise shaping included)
         if playout is not None:
             in_flight.append((arrivals[k], t_ns, u))
             u = pending
@@ -154,12 +166,26 @@ def simulate(config: AxisConfig, plan: StepPlan,
         y_m[k] = y
         target_m[k] = target
         reference_m[k] = target if profile.is_step else profile.position_m
-        command_n[k] = pid.output
         applied_n[k] = ctrl.applied_n
         a_pred[k], a_meas[k], e_f[k] = imc.a_pred, imc.a_meas, imc.error_filtered
         est[k], comp[k] = imc.estimate_n, imc.compensation_n
         x_true_m[k] = plant.position_m
         v_true_m_s[k] = plant.velocity_m_s
         fric[k] = plant.friction_force_n
+        if exc.on_reference:
+            exc_m[k] = exc.value
+        else:
+            exc_n[k] = exc.value
         plant.apply(u)
     return SimulationResult(config, plan, {name: np.asarray(v) for name, v in cols.items()})
+
+
+def _switch(ctrl: AxisController, start: bool, t_ns: int) -> None:
+    """Start or stop the excitation at a sample boundary, as ``~/excite`` does."""
+    if not start:
+        ctrl.stop_excitation()
+        return
+    reason = ctrl.excitation_refusal()
+    if reason:
+        raise CommandRejectedError(f'excitation at {ns_to_s(t_ns)!r} s refused: {reason}')
+    ctrl.start_excitation()

@@ -7,8 +7,9 @@ Thin glue around the ROS-free
 * publishes ``setpoint`` (position = target [m], stamp = the time it takes effect, on a servo
   tick of the driver's time base; reliable, keep-all, transient-local; each one ``lead_s`` ahead
   of that time), ``step_events`` (one DiagnosticArray per step, stamped with the step time,
-  key/values: STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS and every StepMetrics field) and
-  ``/diagnostics`` at 1 Hz;
+  key/values: STEP_EVENT_KEYS, STEP_EVENT_WINDOW_KEYS and every StepMetrics field), its
+  numeric twin ``step_results`` (a JointState with the same stamp, names = STEP_RESULT_FIELDS:
+  what Foxglove and PlotJuggler plot) and ``/diagnostics`` at 1 Hz;
 * subscribes ``joint_states`` (every sample: the metrics need the whole step window; received
   and missing samples are counted), ``enabled`` (the driver's output state: requests are
   refused while it is off, a job is aborted when it goes off) and ``/parameter_events`` (the
@@ -34,13 +35,16 @@ from typing import Callable, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
+from friction_drive_axis.core.config.controller import controller_mode_name, MODE_KEYS
 from friction_drive_axis.core.config.sequencer import SequencerConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.steps.report import (format_step_reply, in_position_text,
-                                                   step_event_values, StepReport)
+                                                   step_event_values, STEP_RESULT_FIELDS,
+                                                   step_result_values, StepReport)
 from friction_drive_axis.errors import AxisError, CommandRejectedError
 from friction_drive_axis.interface import (CONTROLLER_NODE, DIAGNOSTICS, ENABLED, JOINT_STATES,
-                                           PARAMETER_EVENTS, SEQUENCER_NODE, SETPOINT, STEP_EVENTS)
+                                           PARAMETER_EVENTS, SEQUENCER_NODE, SETPOINT, STEP_EVENTS,
+                                           STEP_RESULTS)
 from friction_drive_axis.nodes import messages, stop_flag
 from friction_drive_axis.nodes.parameters import NodeConfig, refuse_shared_changes
 from friction_drive_axis.nodes.qos import (DEEP_READER_QOS, DIAGNOSTICS_QOS, ENABLED_QOS,
@@ -103,6 +107,7 @@ class StepSequencerNode(Node):
         self._last_sample_wall = None
         self._first_sample = threading.Event()
         self._controller_answered = False  # a parameter call reached the controller
+        self._mode_values: Dict[str, object] = {}  # the controller's MODE_KEYS, as last known
         self._answer_wait_over = False
         self._bad_samples = 0
         ns = self.get_namespace().rstrip('/')
@@ -111,6 +116,8 @@ class StepSequencerNode(Node):
         # publishers
         self._setpoint_pub = self.create_publisher(JointState, SETPOINT, SETPOINT_QOS)
         self._events_pub = self.create_publisher(DiagnosticArray, STEP_EVENTS, STEP_EVENTS_QOS)
+        self._results_pub = self.create_publisher(JointState, STEP_RESULTS, STEP_EVENTS_QOS)
+        self._results_codec = cdr.JointStateEncoder(STEP_RESULT_FIELDS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         # subscriptions: joint_states on the companion node (see the module docstring)
         self.feed = Node(f'_{self.get_name()}_feed', namespace=self.get_namespace(),
@@ -184,6 +191,8 @@ class StepSequencerNode(Node):
         self._events_pub.publish(messages.diagnostic_array(
             report.command_stamp_ns, STEP_EVENT_NAME, self.get_fully_qualified_name(),
             'ok' if report.ok else 'warn', line, step_event_values(report)))
+        self._results_pub.publish(self._results_codec.encode(report.command_stamp_ns,
+                                                             step_result_values(report)))
         self.get_logger().info(f'step {report.step_id} (plan {report.plan_id}, '
                                f'{report.kind} {report.metrics.index + 1}): {line}')
 
@@ -281,7 +290,7 @@ class StepSequencerNode(Node):
         if not self._mode_client.service_is_ready():
             return
         done = threading.Event()
-        future = self._mode_client.call_async(GetParameters.Request(names=['imc.enabled']))
+        future = self._mode_client.call_async(GetParameters.Request(names=list(MODE_KEYS)))
         future.add_done_callback(lambda _: done.set())
         if not done.wait(MODE_QUERY_TIMEOUT_S):
             self._mode_client.remove_pending_request(future)
@@ -289,20 +298,24 @@ class StepSequencerNode(Node):
         values = future.result().values if future.result() is not None else []
         if future.result() is not None:
             self._controller_answered = True
-        if len(values) == 1:
-            self._set_mode(parameter_value_to_python(values[0]))
+        if len(values) == len(MODE_KEYS):
+            self._set_mode({k: parameter_value_to_python(v) for k, v in zip(MODE_KEYS, values)})
 
     def _on_parameter_event(self, event: ParameterEvent) -> None:
         if event.node != self._controller:
             return
-        for p in list(event.new_parameters) + list(event.changed_parameters):
-            if p.name == 'imc.enabled':
-                self._set_mode(parameter_value_to_python(p.value))
+        changed = {p.name: parameter_value_to_python(p.value)
+                   for p in list(event.new_parameters) + list(event.changed_parameters)
+                   if p.name in MODE_KEYS}
+        if changed:
+            self._set_mode(changed)
 
-    def _set_mode(self, imc_enabled: object) -> None:
-        if isinstance(imc_enabled, bool):
-            with self._lock:
-                self.core.controller_mode = 'pid+imc' if imc_enabled else 'pid'
+    def _set_mode(self, values: Dict[str, object]) -> None:
+        """Follow the controller's mode parameters (``MODE_KEYS``); name the mode they make."""
+        with self._lock:
+            self._mode_values.update(values)
+            if len(self._mode_values) == len(MODE_KEYS):
+                self.core.controller_mode = controller_mode_name(self._mode_values)
 
     # -- parameters ------------------------------------------------------------------------
     def _on_config(self, shared: SharedConfig, config: SequencerConfig) -> None:
@@ -370,6 +383,8 @@ def spin_services(node: StepSequencerNode, failed: List[bool]
 
 def _spin(node: StepSequencerNode, failed: List[bool]) -> None:
     """Spin the services in a second thread and the companion node here; stop both after."""
+    if not node.context.ok():  # SIGINT while the node was built: an executor would not build
+        return
     services, thread = spin_services(node, failed)
     try:
         spin_events(node.feed)
