@@ -20,6 +20,8 @@ FOXGLOVE = CONFIG / 'foxglove_layout.json'
 PLOTJUGGLER = CONFIG / 'plotjuggler_layout.xml'
 #: the namespace the layouts are written for (the default)
 NAMESPACE = '/axis'
+#: the self-describing JointState records (names = fields; a Foxglove label is the name)
+NAMED_RECORDS = ('/controller_state', '/step_results')
 _FOXGLOVE_PATH = re.compile(r'^(?P<topic>/[^.]+)\.(?P<field>position|velocity|effort)'
                             r'\[(?P<index>\d+)\]$')
 _PLOTJUGGLER_CURVE = re.compile(r'^(?P<topic>/.+)/(?P<name>[^/]+)/'
@@ -107,7 +109,7 @@ def check_against_bag(path: Path, optional: tuple = (), namespace: str = NAMESPA
         names, values = list(msg.name), list(getattr(msg, r.field))
         if r.index is not None:  # Foxglove: by index, the label names it
             assert r.index < len(values), (r, len(values))
-            if len(names) > 1:
+            if r.topic.endswith(NAMED_RECORDS):  # a self-describing record: by its names
                 assert names[r.index] == r.name, (r, names[r.index])
         else:  # PlotJuggler: by name
             assert r.name in names, (r, names)
