@@ -20,6 +20,7 @@ CONSOLE_SCRIPTS = [
     'bringup = friction_drive_axis.cli.bringup:main',
     'recorder = friction_drive_axis.nodes.entry_points:recorder',
     'analyze_bag = friction_drive_axis.cli.analyze_bag:main',
+    'axis_container = friction_drive_axis.nodes.entry_points:axis_container',
     'study = friction_drive_axis.cli.study:main',
     'tune = friction_drive_axis.cli.tune:main',
 ]
@@ -33,7 +34,8 @@ CONSOLE_SCRIPTS = [
 COMPILED_MODULES = ['core.plant.actuator', 'core.plant.encoder', 'core.plant.friction',
                     'core.plant.model', 'core.control.controller', 'core.control.filters',
                     'core.control.excitation', 'core.control.imc', 'core.control.pid',
-                    'core.control.reference',
+                    'core.control.playout', 'core.control.reference', 'core.control.nominal',
+                    'core.control.scheduled', 'core.control.friction_comp',
                     'core.control.setpoints', 'core.simulation.closed_loop', 'timebase']
 
 

@@ -15,6 +15,8 @@
     mass_eq_kg: 10.2            # M + J / r^2: the IMC's model mass
     position_min_m: -0.1
     position_max_m: 0.1
+    command_delay_samples: -1   # realtime: periods from a state to its command's action;
+                                # -1: 1 in axis_container, 2 in separate processes
     encoder:
       preset: 16nm              # 16nm: sigma 2.67 nm, 1 nm counts | 1nm: sigma 0.167 nm, 0.1 nm
 
@@ -52,6 +54,12 @@
       bitrate: 1000000
       mode: lockstep            # lockstep | free_running (needs clock_mode realtime)
       simulated_device: true    # the plant behind the DBC, in-process (virtual bus only)
+    realtime:                   # clock_mode realtime only; in axis_container its own apply
+      priority: 80              # SCHED_FIFO of the servo thread (others 79); 0: normal
+      cpu: -1                   # pin the servo thread to this CPU; -1: any
+      lock_memory: false        # mlockall: ~0.4 GB resident per process
+      gc: freeze                # collect, freeze, collect outside the cycle | default
+      gc_period_s: 1.0
 
 /**/axis_controller:
   ros__parameters:
@@ -68,16 +76,30 @@
       tracking_time_s: 24.7e-3
       velocity_feedforward_n_s_per_m: 0.0
       acceleration_feedforward_kg: 0.0
+    dac_noise_shaping: true     # the DAC's quantisation error carried to the next command
+    friction:                   # the controller's Dahl model (configured or identified sigma0, F_r)
+      feedforward: true         # its force along the nominal (frictionless) trajectory
+      stiffness_n_per_m: 2.0e+6
+      rolling_resistance_n: 2.0
+      exponent: 1.0
+      integral_gain_n_per_m_s: 2.5e+8   # stiffness integrator on the pre-rolling spring
+      scale_velocity_m_s: 1.0e-5
     imc:
-      enabled: true
+      enabled: false            # the default is 'pid+friction' (README); true: the paper's IMC
       cutoff_hz: 300.0          # well above the servo bandwidth; see README "IMC cut-off"
       order: 2
       warmup_s: 0.05
       limit_n: 10.0
-      transport_delay_samples: -1   # -1: 0 in lockstep, 1 in realtime
+      transport_delay_samples: -1   # -1: 0 in lockstep, command_delay_samples in realtime
     profile:
       max_velocity_m_s: 0.0     # 0: the reference steps straight to the target
       max_acceleration_m_s2: 0.0
+    realtime:                   # as the driver's
+      priority: 80              # SCHED_FIFO of the servo thread (others 79); 0: normal
+      cpu: -1                   # pin the servo thread to this CPU; -1: any
+      lock_memory: false        # mlockall: ~0.4 GB resident per process
+      gc: freeze                # collect, freeze, collect outside the cycle | default
+      gc_period_s: 1.0
 
 /**/step_sequencer:
   ros__parameters:
@@ -115,6 +137,18 @@
     max_bag_size_bytes: 0           # 0: no split
     max_bag_duration_s: 0.0
     queue_depth: 10000              # 5 s at 2 kHz
+
+# axis_container: driver, controller and sequencer in one process (bringup --compose)
+/**/axis_container:
+  ros__parameters:
+    sequencer: true
+    realtime:                   # the process's scheduling: the driver's and controller's
+                                # realtime.* are not applied in the container
+      priority: 80              # SCHED_FIFO of the servo thread (others 79); 0: normal
+      cpu: -1                   # pin the servo thread to this CPU; -1: any
+      lock_memory: false        # mlockall: ~0.4 GB resident per process
+      gc: freeze                # collect, freeze, collect outside the cycle | default
+      gc_period_s: 1.0
 
 # Not a node: the paper's design procedure (eqs. 1-9) read by `design_report`; ROS ignores it.
 /**/design_report:

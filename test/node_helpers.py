@@ -33,9 +33,20 @@ from std_srvs.srv import SetBool, Trigger
 NS = '/axis'
 
 
+#: tests run at normal priority (the shipped file asks for SCHED_FIFO in realtime): only a
+#: test of the scheduling options overrides these
+NORMAL_PRIORITY = {f'{section}.realtime.priority': 0
+                   for section in ('driver', 'controller', 'container')}
+
+
 def axis_config(overrides: Mapping[str, Any]) -> AxisConfig:
-    """Return config/axis_sim.yaml with dotted overrides (``{'driver.start_enabled': True}``)."""
-    return with_overrides(load_params_file(config_path('axis_sim.yaml')), overrides)
+    """
+    Return config/axis_sim.yaml with dotted overrides (``{'driver.start_enabled': True}``).
+
+    Every ``realtime.priority`` is 0 (normal scheduling) unless ``overrides`` sets it.
+    """
+    return with_overrides(load_params_file(config_path('axis_sim.yaml')),
+                          {**NORMAL_PRIORITY, **overrides})
 
 
 def write_config(config: AxisConfig, path: Path) -> Path:
@@ -232,8 +243,8 @@ class LockstepRun:
 
 
 def start_lockstep_run(graph, config: AxisConfig, plan: StepPlan, params_name: str,
-                       topics: Sequence[str] = ('joint_states', 'joint_command')
-                       ) -> LockstepRun:
+                       topics: Sequence[str] = ('joint_states', 'joint_command'),
+                       composed: bool = False) -> LockstepRun:
     """
     Simulate ``plan`` offline, then start it on the graph the sequencer's way.
 
@@ -242,12 +253,19 @@ def start_lockstep_run(graph, config: AxisConfig, plan: StepPlan, params_name: s
     lockstep, with ``driver.start_subscribers`` counting this client, they see t = 0).
 
     :param params_name: the parameters file written into the graph's work folder.
+    :param composed: driver and controller in one ``axis_container`` process (started before
+        the recorders subscribe: its driver waits for them, ``start_subscribers``).
     """
     sim = simulate(config, plan)
     params = write_config(config, graph.work_dir / params_name)
     client = graph.client()
     diagnostics = Diagnostics(client)
     publish_plan(client, f'{NS}/setpoint', plan)
+    if composed:
+        recorders = {t: Recorder(client, JointState, f'{NS}/{t}') for t in topics}
+        container = graph.spawn('axis_container', params, namespace=NS)
+        return LockstepRun(sim, config.shared.period_ns, client, diagnostics, container,
+                           container, recorders)
     controller = graph.spawn('controller', params, namespace=NS)
     diagnostics.wait(f'{NS}/axis_controller',
                      lambda v: v['setpoints_pending'] == str(len(plan.steps)), 30.0)

@@ -11,6 +11,7 @@ whole run equals an offline loop with the same changes applied before one tick e
 import math
 from typing import Optional
 
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.core.simulation.closed_loop import simulate
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
@@ -248,7 +249,7 @@ def test_stale_feedback_freezes_and_resumes_without_a_jump():
 
 
 def test_changes_wait_for_the_next_sample_boundary():
-    h = Harness()
+    h = Harness(**{f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()})
     h.loop.on_enabled(True)
     h.tick()
     new = h.config.controller.replace(pid=h.config.controller.pid.replace(kp_n_per_m=1e5))
@@ -266,6 +267,7 @@ def test_changes_wait_for_the_next_sample_boundary():
 @pytest.mark.slow
 def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_graph):
     config = nh.axis_config({
+        **{f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()},
         'shared.clock_mode': 'lockstep', 'driver.start_enabled': True,
         'driver.watchdog_timeout_s': 5.0, 'driver.plant.seed': 11})
     plan = make_plan(step_sizes('reverse', 25e-9, 4), 0.5, start_s=0.1)
@@ -297,6 +299,9 @@ def test_rejected_gain_keeps_the_old_one_and_live_changes_land_on_a_tick(ros_gra
     # in the descriptor range but an unstable loop (issue 13 finding 2: a +-1.4 um oscillation)
     result = client.set_parameters(node, {'pid.kd_n_s_per_m': 27200.0})[0]
     assert not result.successful and 'unstable' in result.reason, result.reason
+    # a quiet mode's parameter against the core's rule: the stiffness integrator's pole
+    result = client.set_parameters(node, {'friction.integral_gain_n_per_m_s': 3e9})[0]
+    assert not result.successful and 'friction.integral_gain_n_per_m_s' in result.reason
     after(400)
     # 2. an accepted change of the same parameter; 3. ~/set_imc; 4. ~/reset
     assert client.set_parameters(node, {'imc.cutoff_hz': 200.0})[0].successful

@@ -4,10 +4,11 @@
 Usage::
 
     bringup [--params FILE [--params OVERLAY ...]] [--namespace /axis] [--localhost]
-            [--domain-id N] [--no-record]
-            [--no-sequencer] [--log-dir DIR] [--grace S]
+            [--domain-id N] [--no-record] [--no-sequencer] [--compose] [--log-dir DIR]
+            [--grace S]
             [--campaign [--out runs] [--sizes 25e-9,50e-9] [--patterns updown,reverse]
-                        [--steps 4] [--dwell 1.0] [--no-identify]]
+                        [--steps 4] [--dwell 1.0] [--controllers pid,pid+imc,pid+friction]
+                        [--encoder 16nm|1nm] [--no-identify]]
 
 Starts ``driver``, ``controller``, ``step_sequencer`` and ``recorder`` (not with ``--no-record``;
 it records to the file's ``recorder.output_dir``, ``runs`` by default)
@@ -16,6 +17,9 @@ gets every file, in order, later files win, e.g. the shipped file then a ``tune`
 prints each process's output lines
 prefixed with its name, and stops all of them (SIGINT, then SIGKILL after ``--grace`` seconds,
 by PID) on Ctrl-C / SIGTERM (exit code 0) or as soon as one of them exits (exit code 1).
+``--compose`` runs driver, controller and sequencer as the same nodes in one process instead
+(``axis_container``: one servo thread for driver and controller in realtime; the recorder stays
+a process of its own).
 ``--localhost`` applies the shipped loopback-only Fast DDS profile. It stands in for a launch
 file (there is no launch wheel here).
 
@@ -51,13 +55,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--record', action=argparse.BooleanOptionalAction, default=True,
                    help='start the MCAP recorder (default; --no-record: do not)')
     p.add_argument('--no-sequencer', action='store_true', help='do not start step_sequencer')
+    p.add_argument('--compose', action='store_true',
+                   help='driver, controller and sequencer in one process (axis_container)')
     p.add_argument('--log-dir', help="directory for ROS_LOG_DIR and each process's output "
                    '(default: a temporary directory, removed after a clean stop)')
     p.add_argument('--grace', type=float, default=5.0,
                    help='seconds between SIGINT and SIGKILL when stopping (default: 5)')
     c = p.add_argument_group('campaign', 'run the step campaign, record and report it')
     c.add_argument('--campaign', action='store_true',
-                   help='PID then PID + IMC over every size and pattern, recorded to '
+                   help='each controller mode over every size and pattern, recorded to '
                    'OUT/<timestamp>/campaign.mcap and analyzed into report.html')
     c.add_argument('--out', default='runs', help='folder of the campaign runs (default: runs)')
     c.add_argument('--sizes', default='25e-9,50e-9', help='step sizes [m] (default: 25e-9,50e-9)')
@@ -66,6 +72,11 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument('--steps', type=int, default=4,
                    help='steps per plan; updown: up, then as many down (default: 4)')
     c.add_argument('--dwell', type=float, default=1.0, help='dwell per step [s] (default: 1.0)')
+    c.add_argument('--controllers', default='pid,pid+imc,pid+friction',
+                   help='controller modes, in order (default: pid,pid+imc,pid+friction; any of '
+                   'CONTROLLER_MODES: pid, pid+imc, pid+sched, ff+dob, ff+ki, pid+friction)')
+    c.add_argument('--encoder', choices=('16nm', '1nm'), default=None,
+                   help="encoder preset of the run (default: the parameters file's)")
     c.add_argument('--no-identify', action='store_true',
                    help='skip the identification phase (frequency response and friction)')
     return p

@@ -2,7 +2,8 @@
 Start the axis nodes as separate processes, copy their output, stop them together.
 
 The engine of ``bringup`` (and of its ``--campaign``): :func:`bring_up` starts ``driver``,
-``controller``, ``step_sequencer`` and ``recorder`` with ``--ros-args --params-file FILE
+``controller``, ``step_sequencer`` and ``recorder`` (or, with ``--compose``, ``axis_container``
+hosting the first three, and ``recorder``) with ``--ros-args --params-file FILE
 [--params-file OVERLAY ...] -r __ns:=NAMESPACE`` (every node gets every file, in order: later
 files win, as rcl applies them), prints each process's output lines prefixed with its name
 (and keeps them in
@@ -27,7 +28,7 @@ from friction_drive_axis.cli import processes
 from friction_drive_axis.cli.common import (EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, fail,
                                             load_config, params_paths)
 from friction_drive_axis.errors import AxisError
-from friction_drive_axis.interface import NODES
+from friction_drive_axis.interface import COMPOSED, CONTAINER, NODES
 
 PROG = 'bringup'
 #: (label, executable) of the processes, in start order
@@ -172,10 +173,21 @@ def make_env(localhost: bool, domain_id: Optional[int], log_dir: Path,
 
 
 def node_list(args: Any) -> List[Tuple[str, str]]:
-    """Return the (label, executable) pairs to start."""
+    """Return the (label, executable) pairs to start (``--compose``: the container first)."""
     skip = {'sequencer'} if args.no_sequencer else set()
     skip |= set() if args.record else {'recorder'}
-    return [(n.label, n.executable) for n in NODES if n.label not in skip]
+    entries = [(n.label, n.executable) for n in NODES if n.label not in skip]
+    if getattr(args, 'compose', False):
+        entries = [(CONTAINER.label, CONTAINER.executable)] + [
+            e for e in entries if e[0] not in COMPOSED]
+    return entries
+
+
+def node_ros_args(args: Any, label: str) -> List[str]:
+    """Return the extra ROS arguments of one process (the container without the sequencer)."""
+    if label == CONTAINER.label and args.no_sequencer:
+        return ['-p', f'{CONTAINER.node}:sequencer:=false']
+    return []
 
 
 def bring_up(args: Any, job: Optional[Job] = None,
@@ -232,7 +244,7 @@ def bring_up(args: Any, job: Optional[Job] = None,
     code = EXIT_OK
     try:
         for name, executable in nodes:
-            group.start(name, executable)
+            group.start(name, executable, node_ros_args(args, name))
         result: List[int] = []
         worker = None
         if job is not None:

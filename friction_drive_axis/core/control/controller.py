@@ -5,8 +5,12 @@ One call per servo sample, ``update(y, target) -> force``, in this order:
 
 1. reference ``r`` (and its velocity/acceleration for feed-forward) toward the target,
 2. IMC: modelling error from ``y`` and the previously applied commands -> compensation,
-3. PID on ``r - y`` with the compensation added before the output clamp,
-4. the applied force is predicted exactly as the DAC will quantise it and fed to the IMC model.
+3. PID on ``r - y`` with the compensation added before the output clamp, and (issue 18) the
+   friction model's feed-forward and stiffness integrator
+   (:class:`~friction_drive_axis.core.control.friction_comp.FrictionCompensator`),
+4. optionally the DAC's last quantisation error added (noise shaping); the applied force is
+   predicted exactly as the DAC will quantise it and fed to the IMC model (less the friction
+   feed-forward, which the model explains).
 
 An excitation started with :meth:`start_excitation` (``~/excite``) is added, sample by sample,
 to the force output (inside the clamp; the IMC model sees it as a known input through the
@@ -28,6 +32,7 @@ from friction_drive_axis.core.config.controller import (check_controller, Contro
                                                         ProfileConfig, transport_delay_samples)
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.control.excitation import excitation_waveform, ExcitationPlayer
+from friction_drive_axis.core.control.friction_comp import FrictionCompensator, NoiseShaper
 from friction_drive_axis.core.control.imc import clamp, ImcCompensator, MEAN_TIME_S
 from friction_drive_axis.core.control.pid import Pid
 from friction_drive_axis.core.control.reference import ReferenceProfile
@@ -79,6 +84,10 @@ class AxisController:
         self.pid = Pid(config.pid, self.dac.force_max_n)
         self.imc = ImcCompensator(config.imc, 1.0 / self.dt_s, shared.mass_eq_kg,
                                   transport_delay_samples(shared, config.imc))
+        #: the friction model's feed-forward and stiffness integrator (issue 18)
+        self.friction = FrictionCompensator(config, shared.mass_eq_kg, self.dt_s,
+                                            self.dac.force_max_n)
+        self.shaper = NoiseShaper(self.dac, config.dac_noise_shaping)
         self.profile = ReferenceProfile(config.profile, self.dt_s)
         #: limits of the move in progress ((0, 0): the configured profile)
         self.move_limits: Tuple[float, float] = (0.0, 0.0)
@@ -107,6 +116,7 @@ class AxisController:
         self.profile.reset(y)
         self.pid.reset(y, hold_n)
         self.imc.reset(y, hold_n)
+        self.friction.reset(y, hold_n)
         self._engaged = False
         self.feedforward_n = 0.0
         self.applied_n = self.applied_mean_n = hold_n
@@ -128,6 +138,8 @@ class AxisController:
         self._kv = config.pid.velocity_feedforward_n_s_per_m
         self._ka = config.pid.acceleration_feedforward_kg
         self.imc.retune(config.imc, transport_delay_samples(self.shared, config.imc))
+        self.friction.retune(config, self.pid, self.pid.y_prev, self.applied_mean_n)
+        self.shaper.set_enabled(config.dac_noise_shaping)
         if config.profile != self.config.profile and self.move_limits == (0.0, 0.0):
             profile = ReferenceProfile(config.profile, self.dt_s)
             profile.reset(self.profile.position_m if not self.profile.is_step
@@ -162,7 +174,14 @@ class AxisController:
         self.target_m = target_m
 
     def set_imc(self, enabled: bool) -> None:
-        """Engage or disengage the IMC compensation (bumpless, at the next sample)."""
+        """
+        Engage or disengage the IMC compensation (bumpless, at the next sample).
+
+        The stiffness integrator (``friction.integral_gain_n_per_m_s``) is suspended while the
+        IMC is engaged (the IMC cancels the pre-rolling spring the integrator needs as its
+        plant): its force goes to the PID integrator, and it starts from zero when the IMC
+        disengages.
+        """
         self.imc.enabled = enabled
 
     def reference_still(self) -> bool:
@@ -221,6 +240,7 @@ class AxisController:
         exc = self.excitation
         if target_m != self.target_m:
             self.still_samples = 0
+            self.imc.begin_move()
             if exc.active:
                 exc.stop('the target changed')
         else:
@@ -235,16 +255,27 @@ class AxisController:
             r, v, a = profile.update(target_m)
             ff = self._kv * v + self._ka * a
         imc = self.imc
-        comp = imc.update(y, acted_n)
+        fc = self.friction
+        if fc.model is not None:
+            # the observer sees only the force the feed-forward does not explain
+            comp = imc.update(y, None if acted_n is None else acted_n - fc.friction_ff_n)
+            comp += fc.step(r, self.applied_mean_n, self._alpha)
+        else:
+            comp = imc.update(y, acted_n)
         engaged = imc.engaged
         if engaged != self._engaged:
             # hand-over between integrator and IMC, with slow means (the instantaneous values
             # carry encoder noise): at rest the IMC estimate equals the applied force, so on
             # engaging the integrator gives that up; on disengaging it takes the IMC's mean
             # (what the IMC takes over is at most its clamp)
-            self.pid.absorb(-clamp(self.applied_mean_n, imc.config.limit_n) if engaged
-                            else imc.estimate_mean_n)
+            # (the IMC's model sees the force beside the friction feed-forward: so does this)
+            self.pid.absorb(-clamp(self.applied_mean_n - fc.friction_ff_n, imc.config.limit_n)
+                            if engaged else imc.estimate_mean_n)
             self._engaged = engaged
+            if engaged and fc.stiffness_i_n != 0.0:  # suspended while the IMC is engaged
+                self.pid.absorb(fc.stiffness_i_n)
+                comp -= fc.stiffness_i_n
+                fc.stiffness_i_n = 0.0
         self.feedforward_n = ff
         if exc.active:
             e = exc.sample()
@@ -254,9 +285,13 @@ class AxisController:
                 out = self.pid.update(r, y, self.dt_s, ff, comp + e)
         else:
             out = self.pid.update(r, y, self.dt_s, ff, comp)
+        if fc.model is not None and not engaged:
+            fc.integrate(y, self.pid.saturated, imc.config.limit_n)
+        if self.shaper.enabled:
+            out = self.shaper.shape(out)
         self.applied_n = applied = self.dac.applied_force_n(out)
         self.applied_mean_n += self._alpha * (applied - self.applied_mean_n)
-        imc.record(applied)
+        imc.record(applied - fc.friction_ff_n if fc.model is not None else applied)
         return out
 
     def state_values(self) -> Tuple[float, ...]:
