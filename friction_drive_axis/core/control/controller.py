@@ -165,6 +165,18 @@ class AxisController:
         self.profile = profile
         self.move_limits = limits
 
+    def set_force_limit(self, limit_n: float) -> None:
+        """
+        Clamp the output to ``limit_n`` from the next sample (the driver's live force limit).
+
+        The friction model's noise-free copy of the loop is clamped the same way: its nominal
+        trajectory must not run ahead of an axis that cannot follow (a feed-forward and a
+        stiffness integrator built on it would then kick the axis when the limit comes back).
+        """
+        self.pid.output_limit_n = limit_n
+        fc = self.friction
+        fc.set_force_limit(limit_n)
+
     def held_force_n(self) -> float:
         """Return the static force the loop holds: the slow mean of the applied force."""
         return self.applied_mean_n

@@ -58,6 +58,12 @@ class FrictionCompensator:
         else:
             self.model = None
 
+    def set_force_limit(self, limit_n: float) -> None:
+        """Clamp the model loop's force to ``limit_n`` (the live limit of the real output)."""
+        self._limit = limit_n
+        if self.model is not None:
+            self.model.pid.output_limit_n = limit_n
+
     def reset(self, y: float, hold_n: float = 0.0) -> None:
         """Start at rest at ``y`` holding ``hold_n`` (the model's Dahl state starts there)."""
         if self.model is not None:

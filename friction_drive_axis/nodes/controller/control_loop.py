@@ -179,7 +179,7 @@ class ControlLoop:
         full = self.ctrl.dac.force_max_n
         limit = min(force_limit_n, full) if force_limit_n >= 0.0 else full
         if limit != self.ctrl.pid.output_limit_n:
-            self.ctrl.pid.output_limit_n = limit
+            self.ctrl.set_force_limit(limit)
             self.counters['force_limit_changes'] += 1
 
     def check_stale(self, now_s: float) -> bool:
