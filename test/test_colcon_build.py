@@ -77,7 +77,7 @@ def colcon_install(readme_repository) -> Path:
     assert any(line.startswith('colcon build --packages-select') for line in lines), lines
     result = run_readme_lines(readme_repository, lines)
     assert result.returncode == 0, result.stdout[-4000:]
-    assert 'pid+imc' in result.stdout, result.stdout[-4000:]  # the installed simulate ran
+    assert ' resolved' in result.stdout, result.stdout[-4000:]  # the installed simulate ran
     return readme_repository / 'install' / PACKAGE
 
 

@@ -8,6 +8,7 @@ configured (several gains of one call together), applied bumplessly, and a follo
 beyond ``following_error_max_m`` faults the controller: output exactly zero.
 """
 
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.control.loop_check import (
     check_loop, MODULUS_MARGIN_MIN, PHASE_MARGIN_MIN_DEG)
 from friction_drive_axis.errors import ConfigurationError
@@ -17,17 +18,20 @@ import pytest
 from test_node_controller import Harness
 
 KP, KI, KD = 2.36e5, 4.45e6, 2720.0
+#: the loop these checks were measured on: PID + IMC (the check models the PID and the IMC; the
+#: default pid+friction's stiffness integrator and feed-forward are not in its model yet)
+PID_IMC = {f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()}
 
 
 def candidate(**pid):
-    """Return the default axis with these PID fields changed: (shared, controller)."""
-    config = nh.axis_config({f'controller.pid.{k}': v for k, v in pid.items()})
+    """Return PID + IMC with these PID fields changed: (shared, controller)."""
+    config = nh.axis_config({**PID_IMC, **{f'controller.pid.{k}': v for k, v in pid.items()}})
     return config.shared, config.controller
 
 
 def live_check() -> LiveGainCheck:
     check = LiveGainCheck()
-    check.current = nh.axis_config({}).controller
+    check.current = nh.axis_config(PID_IMC).controller
     return check
 
 

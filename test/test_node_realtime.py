@@ -25,6 +25,7 @@ import time
 from friction_drive_axis import cdr
 from friction_drive_axis.bag.reader import BagReader
 from friction_drive_axis.cli.processes import find_executable
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
 from friction_drive_axis.share import config_path
 import node_helpers as nh
@@ -56,7 +57,10 @@ def _config(**overrides):
 @pytest.mark.slow
 def test_realtime_pid_imc_resolves_25nm_steps_and_holds_every_20ms_mean(ros_graph):
     shipped = load_params_file(config_path('axis_sim.yaml')).container.realtime
-    config = _config(**{'container.realtime.priority': shipped.priority})
+    # PID + IMC, the mode this issue is about (the shipped default is pid+friction since issue
+    # 18; its realtime behaviour on a loaded host is not characterised yet)
+    imc = {f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()}
+    config = _config(**{'container.realtime.priority': shipped.priority, **imc})
     assert config.container.realtime == shipped and shipped.priority > 0
     assert config.controller.imc.enabled and config.sequencer.step_size_m == 25e-9
     params = nh.write_config(config, ros_graph.work_dir / 'realtime.yaml')
