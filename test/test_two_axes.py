@@ -45,7 +45,7 @@ def test_two_namespaced_axes_run_side_by_side_without_crosstalk(ros_graph):
     now_ns = client.node.get_clock().now().nanoseconds
     for ns, (_, target) in AXES.items():
         publishers.append(nh.publish_setpoints(client, f'{ns}/setpoint',
-                                               [(now_ns + 200_000_000, target)]))
+                                               [(now_ns + 2_000_000_000, target)]))
     for ns, (_, target) in AXES.items():
         diagnostics.wait(f'{ns}/axis_controller', lambda v: float(v['target_m']) == target,
                          20.0)
