@@ -37,6 +37,7 @@
        if they do not resolve, pip install them) -->
   <exec_depend>python3-dask</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <!-- independent references in the tests: rosbags reads the bags back, mypy builds the

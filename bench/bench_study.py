@@ -16,6 +16,7 @@ import time
 from friction_drive_axis.cli.sweep_runner import run_pool
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.simulation.sweep import run_serial, Sweep
+from threadpoolctl import threadpool_limits
 
 SWEEP = Sweep(AxisConfig(), (
     ('controller.imc.cutoff_hz', (50.0, 100.0, 170.0, 300.0, 450.0)),
@@ -46,7 +47,8 @@ def main() -> None:
     serial_s, pool_s = [], []
     for k in range(args.repeats):
         t = time.perf_counter()
-        a = run_serial(SWEEP, cases)
+        with threadpool_limits(1):  # the best serial baseline (BLAS threads only contend)
+            a = run_serial(SWEEP, cases)
         serial_s.append(time.perf_counter() - t)
         t = time.perf_counter()
         b = run_pool(SWEEP, cases, args.workers)

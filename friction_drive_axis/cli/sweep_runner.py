@@ -14,6 +14,7 @@ import os
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
 
 from friction_drive_axis.core.simulation.sweep import run_case, run_serial, Sweep
+from threadpoolctl import threadpool_limits
 
 Progress = Callable[[int, int], None]
 
@@ -26,15 +27,26 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def one_blas_thread() -> None:
+    """
+    Limit numpy's BLAS to one thread in this process (a pool worker's initializer).
+
+    A case's matrices are tiny: BLAS threads only contend for the cores the other cases need
+    (measured: the 2-process pool was no faster than a serial run until each used one thread).
+    """
+    threadpool_limits(1)
+
+
 def run_pool(sweep: Sweep, cases: Sequence[Mapping[str, Any]], workers: Optional[int] = None,
              progress: Optional[Progress] = None) -> List[Dict[str, Any]]:
     """Run the cases on a local process pool (``workers`` processes, default: the cores)."""
     workers = workers or default_workers()
     if workers <= 1:
-        return run_serial(sweep, cases)
+        with threadpool_limits(1):
+            return run_serial(sweep, cases)
     chunk = max(1, len(cases) // (8 * workers))
     out: List[Dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=one_blas_thread) as pool:
         for result in pool.map(functools.partial(run_case, sweep), cases, chunksize=chunk):
             out.append(result)
             if progress is not None:
