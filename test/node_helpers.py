@@ -335,3 +335,35 @@ def first_difference(a: np.ndarray, b: np.ndarray) -> Optional[int]:
     """Return the first index where two arrays differ (None: equal)."""
     diff = np.nonzero(np.asarray(a) != np.asarray(b))[0]
     return int(diff[0]) if len(diff) else None
+
+
+@dataclass
+class RunningLoop:
+    """A driver and a controller started by a test, and the test client's readers of them."""
+
+    params: Path
+    client: Any
+    diagnostics: Diagnostics
+    enabled: EnabledMonitor
+    states: Recorder
+    controller: Any
+    driver: Any
+
+
+def start_loop(ros_graph, config: AxisConfig, name: str, timeout_s: float = 40.0
+               ) -> RunningLoop:
+    """
+    Write ``config`` as ``<name>.yaml``, start the controller then the driver in :data:`NS`.
+
+    Returns once the driver's output is on and 2000 ``joint_states`` samples arrived (the
+    controller's own discovery of them may still lag: wait on its diagnostics for that).
+    """
+    params = write_config(config, ros_graph.work_dir / f'{name}.yaml')
+    client = ros_graph.client()
+    diagnostics = Diagnostics(client)
+    enabled = subscribe_enabled(client)
+    states = Recorder(client, JointState, f'{NS}/joint_states')
+    controller = ros_graph.spawn('controller', params, namespace=NS)
+    driver = ros_graph.spawn('driver', params, namespace=NS)
+    assert client.spin_until(lambda: enabled and enabled[-1] and len(states) > 2000, timeout_s)
+    return RunningLoop(params, client, diagnostics, enabled, states, controller, driver)

@@ -48,15 +48,10 @@ def test_a_rogue_commander_cannot_move_the_axis_or_feed_the_watchdog(ros_graph, 
     config = nh.axis_config({'shared.clock_mode': mode, 'driver.start_enabled': True,
                              'driver.watchdog_timeout_s': WATCHDOG_S,  # (lockstep: 2 s)
                              'controller.imc.enabled': mode == 'lockstep'})
-    params = nh.write_config(config, ros_graph.work_dir / f'{mode}.yaml')
-    client = ros_graph.client()
-    diagnostics = nh.Diagnostics(client)
-    enabled = nh.subscribe_enabled(client)
-    states = nh.Recorder(client, JointState, f'{nh.NS}/joint_states')
+    loop = nh.start_loop(ros_graph, config, mode)
+    client, diagnostics = loop.client, loop.diagnostics
+    enabled, states, controller = loop.enabled, loop.states, loop.controller
     driver_name = f'{nh.NS}/axis_driver'
-    controller = ros_graph.spawn('controller', params, namespace=nh.NS)
-    ros_graph.spawn('driver', params, namespace=nh.NS)
-    assert client.spin_until(lambda: enabled and enabled[-1] and len(states) > 2000, 40.0)
     diagnostics.wait(f'{nh.NS}/axis_controller', lambda v: v['driver_enabled'] == 'True'
                      and int(v['samples']) > 1000, 30.0)
     held = np.mean(states.column('position', len(states) - 1000)[1])

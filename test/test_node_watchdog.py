@@ -28,7 +28,6 @@ from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 import node_helpers as nh
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -59,15 +58,11 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
                                  'pid+imc' if mode == 'lockstep' else 'pid'].items()}})
     period_s = config.shared.dt_s
     noise_m = config.shared.encoder.effective[0]
-    params = nh.write_config(config, ros_graph.work_dir / f'{mode}.yaml')
-    client = ros_graph.client()
-    diagnostics = nh.Diagnostics(client)
-    enabled = nh.subscribe_enabled(client)
-    states = nh.Recorder(client, JointState, f'{nh.NS}/joint_states')
+    loop = nh.start_loop(ros_graph, config, mode)
+    params, client, diagnostics = loop.params, loop.client, loop.diagnostics
+    enabled, states, controller = loop.enabled, loop.states, loop.controller
+    driver = loop.driver
     driver_name = f'{nh.NS}/axis_driver'
-    controller = ros_graph.spawn('controller', params, namespace=nh.NS)
-    driver = ros_graph.spawn('driver', params, namespace=nh.NS)
-    assert client.spin_until(lambda: enabled and enabled[-1] and len(states) > 2000, 40.0)
     # the controller too must be controlling (its own discovery of joint_states can lag this
     # client's by seconds): a set-point stamped before its first sample would be history
     diagnostics.wait(f'{nh.NS}/axis_controller', lambda v: v['driver_enabled'] == 'True'
