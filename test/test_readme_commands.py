@@ -1,9 +1,9 @@
 """
-The README's ``ros2 param set`` and ``ros2 service call`` lines, as a ROS user's shell passes them.
+The documented ``ros2 param set`` / ``ros2 service call`` lines, as a ROS user's shell passes them.
 
-Every such line of the README's command blocks is parsed with ``shlex`` (the shell's quoting)
-and its value read as ``ros2 param set`` reads it: with YAML (``yaml.safe_load``; ``2.0e5`` is
-a string there, ``1`` an integer). Against the four nodes running on the simulated axis: each
+Every such line of the command blocks of the README and of ``doc/*.md`` is parsed with ``shlex``
+(the shell's quoting) and its value read as ``ros2 param set`` reads it: with YAML
+(``yaml.safe_load``; ``2.0e5`` is a string there, ``1`` an integer). Against the four nodes running on the simulated axis: each
 parameter is declared by its node with the type the value has and (unless the line says it is
 refused) within the descriptor's range; each service exists with the type the line names and its
 request fields. The lines of the manual path (the block with ``step_forward``) are then set in
@@ -26,21 +26,23 @@ import yaml
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-README = Path(__file__).resolve().parent.parent / 'README.md'
+ROOT = Path(__file__).resolve().parent.parent
+#: the user documentation: the README, then its reference pages
+DOCUMENTS = [ROOT / 'README.md'] + sorted((ROOT / 'doc').glob('*.md'))
 NODES = ('driver', 'controller', 'step_sequencer', 'recorder')
 _TYPES = {ParameterType.PARAMETER_BOOL: bool, ParameterType.PARAMETER_INTEGER: int,
           ParameterType.PARAMETER_DOUBLE: float, ParameterType.PARAMETER_STRING: str}
 
 
 class Command(NamedTuple):
-    """One README line: a ``ros2 param set`` or a ``ros2 service call``."""
+    """One documented line: a ``ros2 param set`` or a ``ros2 service call``."""
 
     kind: str            # 'param' or 'service'
     target: str          # node (param) or service name
     name: str            # parameter name or service type
     value: Any           # the parameter value as ros2 param reads it, or the request dict
     refused: bool        # the line's comment says it is refused
-    block: int           # index of its command block in the README
+    block: str           # its document and the index of its command block there
     line: str
 
 
@@ -66,10 +68,12 @@ def ros2_param_value(text: str) -> Any:
 
 
 def readme_commands() -> List[Command]:
-    """Return every ``ros2 param set`` / ``ros2 service call`` line of the README's blocks."""
+    """Return every ``ros2 param set`` / ``ros2 service call`` line of the documents' blocks."""
     out = []
-    blocks = re.findall(r'```bash\n(.*?)```', README.read_text(encoding='utf-8'), re.S)
-    for index, block in enumerate(blocks):
+    blocks = [(f'{path.name}#{index}', block) for path in DOCUMENTS
+              for index, block in enumerate(re.findall(r'```bash\n(.*?)```',
+                                                       path.read_text(encoding='utf-8'), re.S))]
+    for index, block in blocks:
         for line in block.splitlines():
             if not line.startswith(('ros2 param set ', 'ros2 service call ')):
                 continue
