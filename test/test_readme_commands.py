@@ -3,11 +3,12 @@ The documented ``ros2 param set`` / ``ros2 service call`` lines, as a ROS user's
 
 Every such line of the command blocks of the README and of ``doc/*.md`` is parsed with ``shlex``
 (the shell's quoting) and its value read as ``ros2 param set`` reads it: with YAML
-(``yaml.safe_load``; ``2.0e5`` is a string there, ``1`` an integer). Against the four nodes running on the simulated axis: each
-parameter is declared by its node with the type the value has and (unless the line says it is
-refused) within the descriptor's range; each service exists with the type the line names and its
-request fields. The lines of the manual path (the block with ``step_forward``) are then set in
-the README's order: accepted, or refused where the line's comment says so.
+(``yaml.safe_load``; ``2.0e5`` is a string there, ``1`` an integer). Against the four nodes running
+on the simulated axis: each parameter is declared by its node with the type the value has and
+(unless the line says it is refused) within the descriptor's range; each service exists with the
+type the line names and its request fields. The lines of the manual path (the block with
+``step_forward``) are then set in the README's order: accepted, or refused where the line's comment
+says so.
 """
 
 import importlib
