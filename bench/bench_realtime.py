@@ -3,7 +3,11 @@ Realtime at 2 kHz: separate processes and the axis_container, in one run, one ta
 
 Usage: ``python bench/bench_realtime.py [--seconds 30] [--repeat 3] [--rest-seconds 6]
 [--variants before,before_fifo,separate_normal,separate,composed_normal,composed]
-[--before REV] [--no-imc] [--json FILE]``.
+[--before REV] [--no-imc] [--json FILE] [--floor-seconds 10]``.
+
+Before and after the variants, ``host_floor.py`` runs a bare loop with the same deadlines and
+scheduling and no work (``--floor-seconds``): the late cycles the host alone costs in this
+stretch, the floor under every variant's "late > 1.5 T".
 
 Variants (driver + controller, ``clock_mode: realtime``, the shipped axis_sim.yaml, PID + IMC):
 
@@ -288,6 +292,13 @@ class Bench:
                 'rest_samples_pct': 100.0 * rest.size / expected}
 
 
+def host_floor(seconds: float) -> str:
+    """Run ``host_floor.py`` (the bare loop at the shipped scheduling); return its line."""
+    done = subprocess.run([sys.executable, str(ROOT / 'bench' / 'host_floor.py'), '--seconds',
+                           f'{seconds:g}'], capture_output=True, text=True, check=False)
+    return (done.stdout.strip() or done.stderr.strip()) + f' (load {loadavg():.2f})'
+
+
 def lockstep_rest_std_nm(config: AxisConfig, rest_s: float) -> float:
     """Return the measured-position std at rest of the same axis in lockstep (``simulate``)."""
     cfg = with_overrides(config, {'shared.clock_mode': 'lockstep'})
@@ -357,6 +368,8 @@ def main() -> int:
                         help='git revision of the "before" variants')
     parser.add_argument('--no-imc', action='store_true', help='PID alone')
     parser.add_argument('--json', help='write every run to this file')
+    parser.add_argument('--floor-seconds', type=float, default=10.0,
+                        help='bare loop before and after the variants (0: none) [s]')
     args = parser.parse_args()
     variants = [v for v in args.variants.split(',') if v]
     unknown = set(variants) - set(VARIANTS)
@@ -368,6 +381,8 @@ def main() -> int:
     results: Dict[str, List[Dict[str, float]]] = {v: [] for v in variants}
     print(f'load at start {loadavg():.2f}; {args.repeat} x {args.seconds:g} s per variant, '
           f'PID{"" if args.no_imc else " + IMC"}, 2 kHz', flush=True)
+    floors = [host_floor(args.floor_seconds)] if args.floor_seconds > 0 else []
+    print(*floors, sep='\n', flush=True)
     try:
         bench = Bench(args, work)
         if any(v.startswith('before') for v in variants) and not bench.extract_before():
@@ -379,6 +394,8 @@ def main() -> int:
                 results[variant].append(figures)
                 print(f'[{r + 1}/{args.repeat}] ' + row(variant, [figures]), flush=True)
         reference = lockstep_rest_std_nm(bench.config, args.rest_seconds)
+        if args.floor_seconds > 0:
+            floors.append(host_floor(args.floor_seconds))
     finally:
         shutil.rmtree(work, ignore_errors=True)
         if args.json:
@@ -390,6 +407,8 @@ def main() -> int:
     print('|' + '---|' * (len(COLUMNS) + 1))
     for variant in variants:
         print(row(variant, results[variant]))
+    for when, line in zip(('before', 'after'), floors):
+        print(f'{line} [{when} the variants]')
     print('goals: >= 1990 cycles/s, late > 1.5 T < 0.1 %, commands >= 2 late < 1 %, CPU <= 120 '
           'us per cycle per node, rest std <= 1.3 x lockstep, enable 20 ms max <= 10 nm')
     return 0
