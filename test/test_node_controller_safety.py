@@ -18,8 +18,7 @@ import pytest
 from test_node_controller import Harness
 
 KP, KI, KD = 2.36e5, 4.45e6, 2720.0
-#: the loop these checks were measured on: PID + IMC (the check models the PID and the IMC; the
-#: default pid+friction's stiffness integrator and feed-forward are not in its model yet)
+#: the loop these checks were measured on: PID + IMC
 PID_IMC = {f'controller.{k}': v for k, v in CONTROLLER_MODES['pid+imc'].items()}
 
 
@@ -76,6 +75,40 @@ def test_pid_alone_with_a_tenfold_kd_has_no_margin():
     check.current = nh.axis_config({'controller.imc.enabled': False}).controller
     with pytest.raises(ConfigurationError, match='margin'):
         check(config.shared, config.controller)
+
+
+def test_the_default_modes_stiffness_integrator_is_in_the_checked_loop():
+    # pid+friction (the default): its stiffness integrator is a second integral term on the
+    # pre-rolling spring (at rest); it used to be outside the check, so any gain was accepted
+    config = nh.axis_config({})
+    k2 = config.controller.friction.integral_gain_n_per_m_s
+    assert k2 > 0.0 and not config.controller.imc.enabled
+    check = LiveGainCheck()
+    check.current = config.controller
+
+    def friction_gain(factor):
+        c = nh.axis_config({'controller.friction.integral_gain_n_per_m_s': factor * k2})
+        return c.shared, c.controller
+
+    check(*friction_gain(0.5))                              # less: accepted
+    with pytest.raises(ConfigurationError, match='phase margin .* pre-rolling spring') as err:
+        check(*friction_gain(2.0))
+    assert 'friction.integral_gain_n_per_m_s' in str(err.value)
+    with pytest.raises(ConfigurationError, match='unstable on the rigid mass on the pre-rolling'):
+        check(*friction_gain(4.0))
+    # sliding (the rigid mass) the integrator's scale is 0: that verdict is the PID's alone
+    pid = nh.axis_config({f'controller.{k}': v for k, v in CONTROLLER_MODES['pid'].items()})
+    assert check_loop(config.shared, config.controller)[0] == check_loop(pid.shared,
+                                                                         pid.controller)[0]
+    assert check_loop(config.shared, config.controller)[1] != check_loop(pid.shared,
+                                                                         pid.controller)[1]
+
+
+def test_with_the_imc_and_the_stiffness_integrator_the_imc_warm_up_is_checked_too():
+    config = nh.axis_config({**PID_IMC, 'controller.friction.integral_gain_n_per_m_s': 2.5e8})
+    verdicts = check_loop(config.shared, config.controller)
+    assert [v.plant for v in verdicts][2].endswith('(IMC disengaged)')
+    assert verdicts[1] == check_loop(*candidate())[1]        # engaged: the integrator is off
 
 
 def test_a_following_error_faults_with_output_exactly_zero_and_recovers_bumplessly():

@@ -11,6 +11,14 @@ clock mode, on two plants behind the current loop and a zero-order hold:
 * the rigid mass on the pre-rolling spring ``sigma0`` (``doc/plant_model.md``: the contact
   before sliding, where a nanometre stage spends its time).
 
+The friction model's stiffness integrator (``friction.integral_gain_n_per_m_s``, the default
+``pid+friction``) integrates ``x_m - y`` with its gain scaled by the model's small-signal
+stiffness: 1 at rest, 0 once the contact rolls. From ``y`` it is a second integral term,
+``k2 Ts z^-1 / (1 - z^-1)`` like the PID's own: it is in the loop on the spring (scale 1) and
+out of it on the rigid mass (scale 0, gross sliding). It is suspended while the IMC is
+engaged, so with both configured the spring is also checked with the IMC disengaged (its
+warm-up). The friction feed-forward is driven by the reference only: outside the loop.
+
 With the IMC the controller is ``u = -K(z) y``, ``K = (C + M Q B) / (1 - Q A z^-d)``:
 ``C`` the PID, ``Q`` the filter, ``B = (1 - z^-1)^2 / Ts^2`` the measured acceleration,
 ``A = (z^-1 + z^-2) / 2`` the model's force average. The setting is refused when a closed loop
@@ -79,21 +87,30 @@ def _plant(shared: SharedConfig, spring_n_per_m: float) -> Tuple[np.ndarray, np.
     return np.atleast_1d(num[0]), np.atleast_1d(den)
 
 
-def _controller(shared: SharedConfig, config: ControllerConfig
-                ) -> Tuple[np.ndarray, np.ndarray, int]:
-    """Return (num, den) of K(z) in powers of z^-1, and the transport delay d."""
+def _controller(shared: SharedConfig, config: ControllerConfig, stiffness_integrator: bool,
+                imc_engaged: bool = True) -> Tuple[np.ndarray, np.ndarray, int]:
+    """
+    Return (num, den) of K(z) in powers of z^-1, and the transport delay d.
+
+    :param stiffness_integrator: the friction model's stiffness integrator is in the loop (at
+        its rest scale 1) unless the IMC is engaged.
+    :param imc_engaged: the IMC, when enabled, is engaged (False: its warm-up).
+    """
     ts = shared.dt_s
     pid = config.pid
+    imc_on = config.imc.enabled and imc_engaged
+    ki = pid.ki_n_per_m_s + (config.friction.integral_gain_n_per_m_s
+                             if stiffness_integrator and not imc_on else 0.0)
     tf = pid.derivative_filter_s
     # C = kp + ki ts z^-1 / (1 - z^-1) + kd (1 - z^-1) / ((tf + ts) - tf z^-1)
     d1 = np.array([1.0, -1.0])
     d2 = np.array([tf + ts, -tf])
-    c_num = (np.convolve(pid.kp_n_per_m * d1, d2) + np.convolve([0.0, pid.ki_n_per_m_s * ts], d2)
+    c_num = (np.convolve(pid.kp_n_per_m * d1, d2) + np.convolve([0.0, ki * ts], d2)
              + pid.kd_n_s_per_m * np.convolve(d1, d1))
     c_den = np.convolve(d1, d2)
     delay = transport_delay_samples(shared, config.imc)
     imc = config.imc
-    if not imc.enabled:
+    if not imc_on:
         return c_num, c_den, delay
     q_num, q_den = butter(imc.order, imc.cutoff_hz, btype='low', fs=shared.rate_hz)
     m = shared.mass_eq_kg
@@ -136,15 +153,24 @@ def _check(shared: SharedConfig, controller: Tuple[np.ndarray, np.ndarray, int],
 
 @lru_cache(maxsize=16)
 def check_loop(shared: SharedConfig, config: ControllerConfig,
-               spring_n_per_m: float = PRE_ROLLING_N_PER_M) -> Tuple[LoopCheck, LoopCheck]:
-    """Check a controller setting on the rigid mass and on the pre-rolling spring (cached)."""
-    controller = _controller(shared, config)
-    return (_check(shared, controller, 'rigid mass', 0.0),
-            _check(shared, controller, 'rigid mass on the pre-rolling spring', spring_n_per_m))
+               spring_n_per_m: float = PRE_ROLLING_N_PER_M) -> Tuple[LoopCheck, ...]:
+    """
+    Check a controller setting on the rigid mass and on the pre-rolling spring (cached).
+
+    Two verdicts, and a third (the spring with the IMC disengaged) when the IMC and the
+    stiffness integrator are both configured.
+    """
+    spring = 'rigid mass on the pre-rolling spring'
+    out = (_check(shared, _controller(shared, config, False), 'rigid mass', 0.0),
+           _check(shared, _controller(shared, config, True), spring, spring_n_per_m))
+    if config.imc.enabled and config.friction.integral_gain_n_per_m_s > 0.0:
+        out += (_check(shared, _controller(shared, config, True, imc_engaged=False),
+                       f'{spring} (IMC disengaged)', spring_n_per_m),)
+    return out
 
 
-def loop_refusal(shared: SharedConfig, config: ControllerConfig) -> Optional[str]:
-    """Return why a setting is refused (None: stable with the margins), one sentence."""
+def margin_shortfall(shared: SharedConfig, config: ControllerConfig) -> Optional[str]:
+    """Return the first verdict below the floor, one phrase (None: every margin holds)."""
     for verdict in check_loop(shared, config):
         if verdict.reason is not None:
             return verdict.reason
@@ -166,14 +192,15 @@ def change_refusal(shared: SharedConfig, old: ControllerConfig, new: ControllerC
     lower than the one of the setting in effect (a setting already below the floor, e.g. the
     realtime defaults on this host, may still be changed for the better or sideways).
     """
-    before = check_loop(shared, old)
-    for was, now in zip(before, check_loop(shared, new)):
+    before = {v.plant: v for v in check_loop(shared, old)}
+    for now in check_loop(shared, new):
+        was = before.get(now.plant)  # (a state the old setting did not have: the floor alone)
         if not now.stable:
             return f'unstable on the {now.plant}'
         if (now.phase_margin_deg < PHASE_MARGIN_MIN_DEG
-                and now.phase_margin_deg < was.phase_margin_deg - WORSE_BY):
+                and (was is None or now.phase_margin_deg < was.phase_margin_deg - WORSE_BY)):
             return now.reason
         if (now.modulus_margin < MODULUS_MARGIN_MIN
-                and now.modulus_margin < was.modulus_margin - WORSE_BY_MODULUS):
+                and (was is None or now.modulus_margin < was.modulus_margin - WORSE_BY_MODULUS)):
             return now.reason
     return None

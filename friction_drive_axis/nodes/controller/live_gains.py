@@ -3,7 +3,8 @@ Live changes of the controller section, ROS-free: checked for stability, applied
 
 :class:`LiveGainCheck` is the cross-field rule the controller node's parameters run: the
 core's rules (:func:`~friction_drive_axis.core.config.controller.check_controller`), then,
-when the change touches the loop (PID gains or filter, IMC), the loop check of
+when the change touches the loop (PID gains or filter, IMC, the friction model's stiffness
+integrator), the loop check of
 :func:`~friction_drive_axis.core.control.loop_check.change_refusal` on the whole new setting:
 several gains set in one call are one candidate, checked together.
 
@@ -20,16 +21,19 @@ from friction_drive_axis.core.control.controller import AxisController
 from friction_drive_axis.core.control.loop_check import change_refusal
 from friction_drive_axis.errors import ConfigurationError
 
-#: PID fields outside the linear loop (the check skips changes of only these)
-_NOT_IN_LOOP = ('setpoint_weight', 'anti_windup', 'tracking_time_s',
-                'velocity_feedforward_n_s_per_m', 'acceleration_feedforward_kg')
+#: the controller fields in the linear loop the check models (a change of any is checked)
+LOOP_FIELDS = ('pid.kp_n_per_m', 'pid.ki_n_per_m_s', 'pid.kd_n_s_per_m', 'pid.derivative_filter_s',
+               'imc.enabled', 'imc.cutoff_hz', 'imc.order', 'imc.model_input',
+               'imc.transport_delay_samples', 'friction.integral_gain_n_per_m_s')
+
+
+def _field(config: ControllerConfig, name: str) -> object:
+    section, field = name.split('.')
+    return getattr(getattr(config, section), field)
 
 
 def _loop_part(config: ControllerConfig) -> tuple:
-    pid = config.pid
-    return (pid.kp_n_per_m, pid.ki_n_per_m_s, pid.kd_n_s_per_m, pid.derivative_filter_s,
-            config.imc.enabled, config.imc.cutoff_hz, config.imc.order,
-            config.imc.model_input, config.imc.transport_delay_samples)
+    return tuple(_field(config, name) for name in LOOP_FIELDS)
 
 
 class LiveGainCheck:
@@ -52,14 +56,9 @@ class LiveGainCheck:
             return
         reason = change_refusal(shared, old, config)
         if reason is not None:
-            changed = [n for n, a, b in zip(
-                ('pid.kp_n_per_m', 'pid.ki_n_per_m_s', 'pid.kd_n_s_per_m',
-                 'pid.derivative_filter_s', 'imc.enabled', 'imc.cutoff_hz', 'imc.order',
-                 'imc.model_input', 'imc.transport_delay_samples'),
-                _loop_part(old), _loop_part(config)) if a != b]
-            raise ConfigurationError(', '.join(changed), [
-                getattr(getattr(config, n.split('.')[0]), n.split('.')[1]) for n in changed],
-                f'a stable loop with margins (this setting: {reason})')
+            changed = [n for n in LOOP_FIELDS if _field(old, n) != _field(config, n)]
+            raise ConfigurationError(', '.join(changed), [_field(config, n) for n in changed],
+                                     f'a stable loop with margins (this setting: {reason})')
 
 
 def bumpless_gains(ctrl: AxisController, config: ControllerConfig) -> None:

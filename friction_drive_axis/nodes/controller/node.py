@@ -30,8 +30,9 @@ from typing import List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
-from friction_drive_axis.core.config.controller import ControllerConfig
+from friction_drive_axis.core.config.controller import ControllerConfig, transport_delay_samples
 from friction_drive_axis.core.config.shared import SharedConfig
+from friction_drive_axis.core.control.loop_check import margin_shortfall
 from friction_drive_axis.errors import AxisError
 from friction_drive_axis.interface import (CONTROLLER_NODE, CONTROLLER_STATE,
                                            CONTROLLER_STATE_FIELDS, DIAGNOSTICS, ENABLED,
@@ -85,6 +86,13 @@ class AxisControllerNode(ServoAttachment, Node):
         self._gain_check = LiveGainCheck()  # the core's rules + the loop's stability
         self.params = NodeConfig(self, ControllerConfig, self._gain_check)
         self._gain_check.current = self.params.section
+        shortfall = margin_shortfall(self.params.shared, self.params.section)
+        if shortfall is not None:  # started as configured; live changes may not make it worse
+            self.get_logger().warning(
+                f'the configured loop is short of margin: {shortfall}, with a transport delay of '
+                f'{transport_delay_samples(self.params.shared, self.params.section.imc)} '
+                'period(s) (expect a jitter at rest; fewer periods of delay, e.g. the '
+                'axis_container, or lower gains give more)')
         self.add_on_set_parameters_callback(refuse_shared_changes)
         self.add_on_set_parameters_callback(_refuse_realtime_changes)
         self.params.on_change(self._on_config)
