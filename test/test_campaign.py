@@ -47,10 +47,12 @@ def test_short_campaign_writes_the_report_and_the_imc_removes_the_delay(ros_grap
     topics = metrics['bag']['topics']
     # (a reader matched after tick 0 misses the first samples: the driver publishes the true
     # state while someone listens, checked every 10 ms, and waits at tick 0 only for the
-    # true-state readers it has discovered by then)
+    # true-state readers it has discovered by then; the recorder's two subscriptions match and
+    # stop independently, so either count may be the larger by a few hundred samples: once
+    # truth 35619 against states 35406 on a loaded host)
     truth, states = (topics[f'/axis_demo/{t}']['count']
                      for t in ('axis_driver/sim/true_state', 'joint_states'))
-    assert 0.9 * states <= truth <= states
+    assert abs(truth - states) <= 0.1 * states, (truth, states)
     assert all(st['true_jitter_rms_m'] is not None and st['true_jitter_rms_m'] > 0.0
                for st in metrics['steps'])
     [case] = metrics['campaign']['cases']
