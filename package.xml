@@ -24,20 +24,16 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-cantools-pip</exec_depend>
-  <!-- the canopen library (backend: canopen), pinned as canopen==2.4.1 in requirements.txt.
-       Debian/Ubuntu package it as python3-canopen; that this rosdep key resolves was not
-       checked here (no rosdep on this machine): if it does not, pip install canopen==2.4.1 -->
-  <exec_depend>python3-canopen</exec_depend>
+  <!-- rosdep keys checked against ros/rosdistro rosdep/python.yaml (2026-08): the canopen
+       library (backend: canopen, pinned canopen==2.4.1 in requirements.txt) is canopen-pip -->
+  <exec_depend>canopen-pip</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- study and tune: the sweep runs on a local process pool or a Dask distributed cluster
-       pinned dask==2026.8.0, distributed==2026.8.0 in requirements.txt; rosdep keys
-       python3-dask / python3-distributed were not checked here (no rosdep on this machine):
-       if they do not resolve, pip install them) -->
-  <exec_depend>python3-dask</exec_depend>
-  <exec_depend>python3-distributed</exec_depend>
-  <exec_depend>python3-threadpoolctl</exec_depend>
+  <!-- study and tune: the sweep runs on a local process pool (threadpoolctl pins one BLAS thread
+       per process) or a Dask distributed cluster. rosdistro has no rosdep key for dask,
+       distributed or threadpoolctl (checked 2026-08): on an apt-installed Jazzy machine,
+       pip install -r requirements.txt (pinned there) -->
 
   <test_depend>python3-pytest</test_depend>
   <!-- independent references in the tests: rosbags reads the bags back, mypy builds the
