@@ -3,13 +3,14 @@ Realtime at 2 kHz: separate processes and the axis_container, in one run, one ta
 
 Usage: ``python bench/bench_realtime.py [--seconds 30] [--repeat 3] [--rest-seconds 6]
 [--variants before,before_fifo,separate_normal,separate,composed_normal,composed]
-[--before REV] [--no-imc] [--json FILE] [--floor-seconds 10]``.
+[--before REV] [--mode pid+imc] [--json FILE] [--floor-seconds 10]``.
 
 Before and after the variants, ``host_floor.py`` runs a bare loop with the same deadlines and
 scheduling and no work (``--floor-seconds``): the late cycles the host alone costs in this
 stretch, the floor under every variant's "late > 1.5 T".
 
-Variants (driver + controller, ``clock_mode: realtime``, the shipped axis_sim.yaml, PID + IMC):
+Variants (driver + controller, ``clock_mode: realtime``, the shipped axis_sim.yaml with the
+controller mode ``--mode``: PID + IMC, the issue's subject, unless told otherwise):
 
 * ``before``: the code before the realtime redesign (``--before REV``, extracted with ``git
   archive``): EventsExecutor timer in the driver, callbacks in the controller, default
@@ -53,6 +54,7 @@ from typing import Dict, List, Optional
 from friction_drive_axis import cdr
 from friction_drive_axis.bag.reader import BagReader
 from friction_drive_axis.core.config.axis import AxisConfig
+from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
                                                          with_overrides)
 from friction_drive_axis.core.simulation.closed_loop import simulate
@@ -126,7 +128,7 @@ class Bench:
         base = load_params_file(config_path('axis_sim.yaml'))
         self.config = with_overrides(base, {
             'shared.clock_mode': 'realtime', 'driver.start_enabled': False,
-            'controller.imc.enabled': not args.no_imc,
+            **{f'controller.{k}': v for k, v in CONTROLLER_MODES[args.mode].items()},
             'container.sequencer': False})  # driver + controller in every variant
 
     def extract_before(self) -> bool:
@@ -366,7 +368,8 @@ def main() -> int:
     parser.add_argument('--variants', default=','.join(VARIANTS))
     parser.add_argument('--before', default=BEFORE_REV,
                         help='git revision of the "before" variants')
-    parser.add_argument('--no-imc', action='store_true', help='PID alone')
+    parser.add_argument('--mode', default='pid+imc', choices=sorted(CONTROLLER_MODES),
+                        help='controller mode (the shipped default is pid+friction)')
     parser.add_argument('--json', help='write every run to this file')
     parser.add_argument('--floor-seconds', type=float, default=10.0,
                         help='bare loop before and after the variants (0: none) [s]')
@@ -380,7 +383,7 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix='bench_realtime_'))
     results: Dict[str, List[Dict[str, float]]] = {v: [] for v in variants}
     print(f'load at start {loadavg():.2f}; {args.repeat} x {args.seconds:g} s per variant, '
-          f'PID{"" if args.no_imc else " + IMC"}, 2 kHz', flush=True)
+          f'controller mode {args.mode}, 2 kHz', flush=True)
     floors = [host_floor(args.floor_seconds)] if args.floor_seconds > 0 else []
     print(*floors, sep='\n', flush=True)
     try:
