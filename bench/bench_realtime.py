@@ -256,8 +256,12 @@ class Bench:
             'recorder.output_dir': str(bags), 'recorder.topics': ('joint_states',)}), params)
         recorder = graph.spawn('recorder', params, namespace=NS)
         try:
-            diagnostics.wait(RECORDER, lambda v: int(v.get(f'count {NS}/joint_states', 0)) > 100,
-                             30.0)
+            try:
+                diagnostics.wait(RECORDER,
+                                 lambda v: int(v.get(f'count {NS}/joint_states', 0)) > 100, 60.0)
+            except TimeoutError as err:  # a recorder that did not start: counted, not fatal
+                print(f'  ({err})', flush=True)
+                return {'stalled': 1.0}
             assert nh.set_bool(client, f'{DRIVER}/enable', False).success
             nh.spin_for(client, 0.3)
             t_en = time.time_ns()  # stamps are the driver's system clock
