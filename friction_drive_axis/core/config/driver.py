@@ -48,6 +48,17 @@ class SimulatedDeviceConfig(Section):
 
 
 @dataclass(frozen=True)
+class LifecycleConfig(Section):
+    """The driver as a managed (lifecycle) node."""
+
+    autostart: bool = param(True, 'Configure (open the backend) and activate at start, as '
+                            "'ros2 lifecycle set' would; the activation at start enables the "
+                            'output only with start_enabled (false: the driver starts '
+                            'unconfigured, backend closed, and waits for configure)',
+                            read_only=True)
+
+
+@dataclass(frozen=True)
 class DriverConfig(Section):
     """The hardware driver node (``axis_driver``)."""
 
@@ -62,7 +73,9 @@ class DriverConfig(Section):
         'command timeout)', unit='s', low=1e-3, high=60.0)
     force_limit_n: float = param(30.0, 'Force clamp applied by the driver', unit='N',
                                  low=0.0, high=1e4)
-    start_enabled: bool = param(False, 'Enable the output at start-up (sim tests and demos)')
+    start_enabled: bool = param(False, 'Enable the output at start-up (sim tests and demos): '
+                                'the activation of lifecycle.autostart enables it; an '
+                                "explicit 'activate' always does")
     start_subscribers: int = param(1, 'Lockstep: joint_states subscribers (the controller, a '
                                    'recorder, a test) matched before tick 0', low=1, high=64)
     diagnostics_period_s: float = param(1.0, 'Period of /diagnostics', unit='s', low=0.05,
@@ -75,6 +88,7 @@ class DriverConfig(Section):
     canopen: CanopenConfig = section(CanopenConfig)
     sim: SimulatedDeviceConfig = section(SimulatedDeviceConfig)
     realtime: RealtimeConfig = section(RealtimeConfig)
+    lifecycle: LifecycleConfig = section(LifecycleConfig)
 
 
 def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
@@ -82,9 +96,15 @@ def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:
     Cross-check the driver against the shared section.
 
     :raises ConfigurationError: servo period not shorter than tau_sys (paper eq. 7), a force
-        limit above what the DAC can command, a start outside the travel limits, or CAN /
-        CANopen settings that do not fit the clock mode and servo rate.
+        limit above what the DAC can command, a start outside the travel limits, CAN /
+        CANopen settings that do not fit the clock mode and servo rate, or ``start_enabled``
+        without ``lifecycle.autostart`` (nothing activates at start then).
     """
+    if driver.start_enabled and not driver.lifecycle.autostart:
+        raise ConfigurationError('start_enabled', True,
+                                 'false with lifecycle.autostart false (the driver starts '
+                                 "unconfigured; 'ros2 lifecycle set ... activate' enables "
+                                 'the output)')
     tau = driver.plant.tau_sys_s
     if shared.dt_s >= tau:
         raise ConfigurationError('rate_hz', shared.rate_hz,

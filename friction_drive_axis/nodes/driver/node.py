@@ -13,8 +13,17 @@ between them). Topics, services and clock modes are documented in the README; in
   every refusal is a clean response with ``success = False`` and the reason;
 * parameter ``sim.fault``: a fault injected into the backend's simulated device, at start-up
   (before the backend opens) and on every set (``AxisBackend.inject_fault``); refused with the
-  reason by a backend without one. A backend that cannot open ends the process with one
-  sentence and exit code 1.
+  reason by a backend without one.
+
+A managed (lifecycle) node: rclpy's ``LifecycleNode`` serves ``~/change_state``,
+``~/get_state`` and the rest as ``ros2 lifecycle`` calls them, and each transition hands over to
+:class:`~friction_drive_axis.nodes.driver.lifecycle.DriverLifecycle` (configure opens the
+backend, activate enables the output through the path ``~/enable true`` takes, deactivate
+disables, cleanup closes, shutdown and error processing zero the output and close). A failed
+transition is logged at ERROR and on ``/diagnostics`` with its reason, and nothing moves.
+``lifecycle.autostart`` (default) configures and activates at start; a backend that cannot
+open then ends the process with one sentence and exit code 1. While the backend is closed the
+loop still ticks (``joint_states`` without a reading, zero force; ``/clock`` in lockstep).
 
 In realtime the loop runs on a servo thread at absolute deadlines (:mod:`friction_drive_axis.
 nodes.realtime`): at each deadline it takes every command that arrived from a ``joint_command``
@@ -36,7 +45,7 @@ that started earlier can take one Fast DDS announcement period, ~3 s: without
 
 import sys
 import time
-from typing import List
+from typing import Callable, List
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
@@ -52,6 +61,7 @@ from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
 from friction_drive_axis.nodes.driver.commander import read_command
 from friction_drive_axis.nodes.driver.diagnostics import DriverDiagnostics, TakenStatus
+from friction_drive_axis.nodes.driver.lifecycle import DriverLifecycle, Outcome
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
 from friction_drive_axis.nodes.parameters import NodeConfig
 from friction_drive_axis.nodes.qos import (CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS,
@@ -61,8 +71,10 @@ from friction_drive_axis.nodes.realtime.servo_attachment import ServoAttachment
 from friction_drive_axis.nodes.realtime.servo_process import ServoProcess
 from friction_drive_axis.nodes.realtime.take_only import TakeOnlySubscription
 from friction_drive_axis.nodes.spin import spin_node
+from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -80,18 +92,22 @@ LIVE_PARAMETERS = ('watchdog_timeout_s', 'lockstep_watchdog_timeout_s', 'force_l
 FAULT_PARAMETER = 'sim.fault'
 
 
-class AxisDriverNode(ServoAttachment, ClosingNode):
-    """The ``axis_driver`` node: one axis backend, ticked in lockstep or in real time."""
+class AxisDriverNode(ServoAttachment, ClosingNode, LifecycleNode):
+    """The ``axis_driver`` managed node: one axis backend, ticked in lockstep or in real time."""
 
     def __init__(self, composed: bool = False, **kwargs) -> None:
         """
-        Build the node; in realtime in a process of its own, start its servo thread.
+        Build the node (autostart: configured and active); in realtime start its servo thread.
 
         :param composed: in the ``axis_container``: the container runs :meth:`servo_cycle`
             and applies the process's real-time options.
         """
         self._init_servo_attachment(composed)
         super().__init__(DRIVER_NODE, **kwargs)
+        # rclpy Jazzy raises out of ~/change_state for a transition the state does not have
+        # (by id): the executor re-raises and the driver died; refuse it instead
+        service = self._service_change_state
+        service.callback = self._refuse_unknown_transitions(service.callback)
         # parameters
         self.params = NodeConfig(self, DriverConfig, check_driver)
         self._fixed = set(self.params.parameter_values()) - set(LIVE_PARAMETERS)
@@ -110,7 +126,6 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
         self.backend.inject_fault(*split_fault(config.sim.fault))  # before the device starts
         self.add_on_set_parameters_callback(self._check_fault)
         self.add_post_set_parameters_callback(self._inject_fault)
-        self.backend.open()
         # realtime stamps: the node clock is the system clock unless use_sim_time (read once)
         stamp = (self._now_ns if self.lockstep or self.get_parameter('use_sim_time').value
                  else time.time_ns)
@@ -126,14 +141,15 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
         self._next_diag_s = time.monotonic() + self._diag_period_s
         self._diagnostics = DriverDiagnostics(self.loop, self.backend, shared.clock_mode,
                                               shared.rate_hz, time.monotonic())
+        self.lifecycle = DriverLifecycle(self.loop, self.get_fully_qualified_name())
+        self._autostarting = False
         # publishers
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
         self._enabled_pub = self.create_publisher(Bool, ENABLED, ENABLED_QOS)
         self._clock_pub = (self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
                            if self.lockstep else None)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._truth_pub = (self.create_publisher(JointState, SIM_TRUE_STATE, TRUE_STATE_QOS)
-                           if self.backend.publishes_truth else None)
+        self._truth_pub = None  # created at the first configure (the backend says if it can)
         # subscriptions (realtime: taken by the servo thread at each deadline)
         if self.lockstep:
             self._command_sub = self.create_subscription(JointState, JOINT_COMMAND,
@@ -153,9 +169,11 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
             self._watchdog_timer = self.create_timer(shared.dt_s, self._on_fine_watchdog,
                                                      clock=self._steady, autostart=False)
         self.create_timer(HOUSEKEEPING_S, self._on_housekeeping, clock=self._steady)
+        if config.lifecycle.autostart:
+            self._autostart()
         self.get_logger().info(
             f'{self.backend.name} backend, {shared.clock_mode} at {shared.rate_hz:g} Hz, '
-            f'watchdog {self.backend.watchdog_timeout_s:g} s'
+            f'watchdog {self.backend.watchdog_timeout_s:g} s, lifecycle {self.lifecycle.state}'
             + (f', true state on {self._truth_pub.topic_name}' if self._truth_pub else '')
             + (', waiting for the controller' if self.lockstep else
                f', commands played out {_periods(shared.command_delay)} after their state'))
@@ -252,7 +270,7 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
 
     def _start(self) -> None:
         now = time.monotonic()
-        self.loop.start(now, self._start_enabled, arm=self.lockstep)
+        self.loop.start(now, self.lifecycle.enable_at_start, arm=self.lockstep)
         self._update_timers()
         self.get_logger().info(f'tick 0 ({self.shared.clock_mode})')
 
@@ -320,7 +338,10 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
         now = time.monotonic()
         with self._lock:
+            refusal = self.lifecycle.enable_refusal() if request.data else None
             try:
+                if refusal is not None:  # disabling is never refused: the output is off
+                    raise AxisError(refusal)
                 if request.data:
                     changed = self.loop.enable(now)
                     response.message = 'enabled' if changed else 'already enabled'
@@ -333,6 +354,81 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
                 response.message = f'refused: {err}'
             self._update_timers()
         return response
+
+    # -- lifecycle (rclpy's state machine calls these; the work is DriverLifecycle's) ---------
+    def _autostart(self) -> None:
+        """Configure and activate at start; raise the backend's error if it does not open."""
+        self._autostarting = True
+        try:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise BackendError(self.lifecycle.failure_cause or self.lifecycle.failure)
+            self.trigger_activate()
+        finally:
+            self._autostarting = False
+
+    def _refuse_unknown_transitions(self, change_state: Callable) -> Callable:
+        def change_or_refuse(request: ChangeState.Request, response: ChangeState.Response):
+            try:
+                return change_state(request, response)
+            except Exception as err:  # noqa: B902 - rcl's RCLError, before any state changed
+                transition = request.transition
+                self.get_logger().error(
+                    f'lifecycle: transition {transition.id} {transition.label!r} refused in '
+                    f'state {self.lifecycle.state}: {err}')
+                response.success = False
+                return response
+        return change_or_refuse
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Open the backend (unconfigured -> inactive)."""
+        result = self._transition('configure', lambda now: self.lifecycle.configure())
+        if (result == TransitionCallbackReturn.SUCCESS and self._truth_pub is None
+                and self.backend.publishes_truth):
+            self._truth_pub = self.create_publisher(JointState, SIM_TRUE_STATE, TRUE_STATE_QOS)
+        return result
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Enable the output as ``~/enable true`` does (autostart: only with start_enabled)."""
+        enable = self._start_enabled if self._autostarting else True
+        return self._transition('activate', lambda now: self.lifecycle.activate(now, enable))
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Disable the output as ``~/enable false`` does (active -> inactive)."""
+        return self._transition('deactivate', self.lifecycle.deactivate)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Close the backend (inactive -> unconfigured)."""
+        return self._transition('cleanup', self.lifecycle.cleanup)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Output zero and close the backend (-> finalized)."""
+        return self._transition('shutdown', self.lifecycle.shutdown)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Output zero and close the backend (error processing -> unconfigured)."""
+        return self._transition('error processing', self.lifecycle.error)
+
+    def _transition(self, name: str, action: Callable[[float], Outcome]
+                    ) -> TransitionCallbackReturn:
+        """Run one transition under the loop's lock; log and report a failure at ERROR."""
+        log = self.get_logger()
+        try:
+            with self._lock:
+                outcome = action(time.monotonic())
+                self._update_timers()
+        except Exception as err:  # noqa: B902 - rclpy would turn it into ERROR without a word
+            self.lifecycle.failure = f'{name} raised {err!r}'
+            log.error(f'lifecycle {name}: {self.lifecycle.failure}')
+            self._next_diag_s = 0.0  # on /diagnostics at the next housekeeping
+            return TransitionCallbackReturn.ERROR
+        if not outcome.ok:
+            log.error(f'lifecycle: {outcome.reason}')
+            self._next_diag_s = 0.0
+            return TransitionCallbackReturn.FAILURE
+        log.info(f'lifecycle {name}: {self.lifecycle.state}')
+        if not self._autostarting:
+            self._next_diag_s = 0.0
+        return TransitionCallbackReturn.SUCCESS
 
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response):
         with self._lock:
@@ -399,11 +495,12 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
         self._next_diag_s = taken.now_s + self._diag_period_s
         values = self._diagnostics.values(taken)
         values.append(('composed', str(self.composed)))
+        values.append(('lifecycle', self.lifecycle.state))
         if self.servo is not None:
             values += self.servo.diagnostic_values()
         commanders = self._command_sub.get_publisher_count()
         values.append(('joint_command_publishers', str(commanders)))
-        level, message = taken.level, taken.message
+        level, message = self.lifecycle.status(taken.level, taken.message)
         if level != 'error' and commanders > 1:  # one commander only (a token per enable)
             level, message = 'error', (f'{commanders} publishers on {JOINT_COMMAND}: one '
                                        'commander only (commands without the enable token '

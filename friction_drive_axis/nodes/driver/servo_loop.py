@@ -24,6 +24,10 @@ Clock modes:
   watchdog), and the playout is reset on every enable change, so a stale command never acts
   after a re-enable.
 
+While the backend is closed (the lifecycle driver unconfigured, :mod:`.lifecycle`) the loop
+ticks on as while disabled, but reads and writes nothing: each state carries position and
+velocity NaN (unknown: a closed device cannot be read) and zero force.
+
 Leaving the travel limits (``position_min_m`` .. ``position_max_m``, machine coordinates: the
 encoder reading plus the ``~/set_zero`` offset) while enabled starts a quick stop
 (:mod:`.braking`): the available force against the motion, commands ignored, until the
@@ -66,7 +70,7 @@ class ServoLoop:
     """
     Tick a backend in lockstep or realtime and keep its enable state and watchdog.
 
-    :param backend: an opened backend.
+    :param backend: the backend (closed: states without a reading, see above).
     :param lockstep: clock mode (True: lockstep, False: realtime).
     :param stamp_ns: realtime stamp source (node clock now, integer ns).
     :param publish_state: called with ``(stamp_ns, feedback)`` for every state to publish.
@@ -123,7 +127,11 @@ class ServoLoop:
             driver starts before discovery, so its controller may not be there yet).
         """
         if enable:
-            self.backend.enable(now_s if arm else None, FIRST_COMMAND_S)
+            try:
+                self.backend.enable(now_s if arm else None, FIRST_COMMAND_S)
+            except BackendError as err:  # the device refused: its fault is latched, output off
+                self.counters['backend_errors'] += 1
+                self.last_backend_error = str(err)
         self.started = True
         self.enabled = self.backend.enabled
         self.token = new_token() if self.enabled else 0
@@ -285,6 +293,8 @@ class ServoLoop:
 
     def _write(self, force_n: float, now_s: float) -> None:
         """Write a command; a backend error is counted (the backend trips itself if unsafe)."""
+        if not self.backend.is_open:  # unconfigured (lifecycle): no actuator to write to
+            return
         try:
             self.backend.write_command(force_n, now_s)
         except BackendError as err:
@@ -316,7 +326,7 @@ class ServoLoop:
     def _publish_tick(self, now_s: float) -> bool:
         """Read the backend and publish the state; False when the read failed."""
         try:
-            fb = self.backend.read()
+            fb = self.backend.read() if self.backend.is_open else self._unread()
         except BackendError as err:
             # no feedback this tick: nothing to publish; the wall timer retries next period
             # (lockstep does not wait for an answer to a state that was never published)
@@ -341,6 +351,10 @@ class ServoLoop:
         self.latency.sent(t_ns, now_s)
         self._publish_state(t_ns, fb)
         return True
+
+    def _unread(self) -> Feedback:
+        """Return the state of a closed backend: position and velocity unknown, zero force."""
+        return Feedback(math.nan, math.nan, 0, self.tick, 0.0)
 
     def _sync(self, now_s: float) -> None:
         """React to an enable change of the backend (service, watchdog, fault)."""
