@@ -15,11 +15,12 @@ between them). Topics, services and clock modes are documented in the README; in
   (before the backend opens) and on every set (``AxisBackend.inject_fault``); refused with the
   reason by a backend without one.
 
-A managed (lifecycle) node: rclpy's ``LifecycleNode`` serves ``~/change_state``,
-``~/get_state`` and the rest as ``ros2 lifecycle`` calls them, and each transition hands over to
-:class:`~friction_drive_axis.nodes.driver.lifecycle.DriverLifecycle` (configure opens the
-backend, activate enables the output through the path ``~/enable true`` takes, deactivate
-disables, cleanup closes, shutdown and error processing zero the output and close). A failed
+A managed (lifecycle) node (:mod:`.managed_node`): rclpy's ``LifecycleNode`` serves
+``~/change_state``, ``~/get_state`` and the rest as ``ros2 lifecycle`` calls them, and each
+transition hands over to :class:`~friction_drive_axis.nodes.driver.lifecycle.DriverLifecycle`
+(configure opens the backend, activate enables the output through the path ``~/enable true``
+takes, deactivate disables, cleanup closes, shutdown and error processing zero the output and
+close). A failed
 transition is logged at ERROR and on ``/diagnostics`` with its reason, and nothing moves.
 ``lifecycle.autostart`` (default) configures and activates at start; a backend that cannot
 open then ends the process with one sentence and exit code 1. While the backend is closed the
@@ -45,7 +46,7 @@ that started earlier can take one Fast DDS announcement period, ~3 s: without
 
 import sys
 import time
-from typing import Callable, List
+from typing import List
 
 from diagnostic_msgs.msg import DiagnosticArray
 from friction_drive_axis import cdr
@@ -61,7 +62,8 @@ from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
 from friction_drive_axis.nodes.driver.commander import read_command
 from friction_drive_axis.nodes.driver.diagnostics import DriverDiagnostics, TakenStatus
-from friction_drive_axis.nodes.driver.lifecycle import DriverLifecycle, Outcome
+from friction_drive_axis.nodes.driver.lifecycle import DriverLifecycle
+from friction_drive_axis.nodes.driver.managed_node import ManagedDriver
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
 from friction_drive_axis.nodes.parameters import NodeConfig
 from friction_drive_axis.nodes.qos import (CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS,
@@ -71,10 +73,8 @@ from friction_drive_axis.nodes.realtime.servo_attachment import ServoAttachment
 from friction_drive_axis.nodes.realtime.servo_process import ServoProcess
 from friction_drive_axis.nodes.realtime.take_only import TakeOnlySubscription
 from friction_drive_axis.nodes.spin import spin_node
-from lifecycle_msgs.srv import ChangeState
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -92,7 +92,7 @@ LIVE_PARAMETERS = ('watchdog_timeout_s', 'lockstep_watchdog_timeout_s', 'force_l
 FAULT_PARAMETER = 'sim.fault'
 
 
-class AxisDriverNode(ServoAttachment, ClosingNode, LifecycleNode):
+class AxisDriverNode(ServoAttachment, ClosingNode, ManagedDriver):
     """The ``axis_driver`` managed node: one axis backend, ticked in lockstep or in real time."""
 
     def __init__(self, composed: bool = False, **kwargs) -> None:
@@ -104,10 +104,6 @@ class AxisDriverNode(ServoAttachment, ClosingNode, LifecycleNode):
         """
         self._init_servo_attachment(composed)
         super().__init__(DRIVER_NODE, **kwargs)
-        # rclpy Jazzy raises out of ~/change_state for a transition the state does not have
-        # (by id): the executor re-raises and the driver died; refuse it instead
-        service = self._service_change_state
-        service.callback = self._refuse_unknown_transitions(service.callback)
         # parameters
         self.params = NodeConfig(self, DriverConfig, check_driver)
         self._fixed = set(self.params.parameter_values()) - set(LIVE_PARAMETERS)
@@ -118,7 +114,6 @@ class AxisDriverNode(ServoAttachment, ClosingNode, LifecycleNode):
         self.shared = shared
         self.lockstep = shared.clock_mode == 'lockstep'
         self._diag_period_s = config.diagnostics_period_s
-        self._start_enabled = config.start_enabled
         self._start_subscribers = config.start_subscribers
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # core objects
@@ -141,8 +136,8 @@ class AxisDriverNode(ServoAttachment, ClosingNode, LifecycleNode):
         self._next_diag_s = time.monotonic() + self._diag_period_s
         self._diagnostics = DriverDiagnostics(self.loop, self.backend, shared.clock_mode,
                                               shared.rate_hz, time.monotonic())
-        self.lifecycle = DriverLifecycle(self.loop, self.get_fully_qualified_name())
-        self._autostarting = False
+        self._init_managed(DriverLifecycle(self.loop, self.get_fully_qualified_name()),
+                           config.start_enabled)
         # publishers
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
         self._enabled_pub = self.create_publisher(Bool, ENABLED, ENABLED_QOS)
@@ -334,6 +329,16 @@ class AxisDriverNode(ServoAttachment, ClosingNode, LifecycleNode):
                 self._watchdog_timer.cancel()
             self._update_timers()
 
+    # -- lifecycle hooks (the transitions: managed_node.py) -----------------------------------
+    def _configured(self) -> None:
+        """Create the true-state publisher at the first configure (the open backend tells)."""
+        if self._truth_pub is None and self.backend.publishes_truth:
+            self._truth_pub = self.create_publisher(JointState, SIM_TRUE_STATE, TRUE_STATE_QOS)
+
+    def _diagnostics_soon(self) -> None:
+        """Publish /diagnostics at the next housekeeping (a transition's outcome)."""
+        self._next_diag_s = 0.0
+
     # -- services (under the loop's lock: the servo thread runs meanwhile) -------------------
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
         now = time.monotonic()
@@ -354,81 +359,6 @@ class AxisDriverNode(ServoAttachment, ClosingNode, LifecycleNode):
                 response.message = f'refused: {err}'
             self._update_timers()
         return response
-
-    # -- lifecycle (rclpy's state machine calls these; the work is DriverLifecycle's) ---------
-    def _autostart(self) -> None:
-        """Configure and activate at start; raise the backend's error if it does not open."""
-        self._autostarting = True
-        try:
-            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                raise BackendError(self.lifecycle.failure_cause or self.lifecycle.failure)
-            self.trigger_activate()
-        finally:
-            self._autostarting = False
-
-    def _refuse_unknown_transitions(self, change_state: Callable) -> Callable:
-        def change_or_refuse(request: ChangeState.Request, response: ChangeState.Response):
-            try:
-                return change_state(request, response)
-            except Exception as err:  # noqa: B902 - rcl's RCLError, before any state changed
-                transition = request.transition
-                self.get_logger().error(
-                    f'lifecycle: transition {transition.id} {transition.label!r} refused in '
-                    f'state {self.lifecycle.state}: {err}')
-                response.success = False
-                return response
-        return change_or_refuse
-
-    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Open the backend (unconfigured -> inactive)."""
-        result = self._transition('configure', lambda now: self.lifecycle.configure())
-        if (result == TransitionCallbackReturn.SUCCESS and self._truth_pub is None
-                and self.backend.publishes_truth):
-            self._truth_pub = self.create_publisher(JointState, SIM_TRUE_STATE, TRUE_STATE_QOS)
-        return result
-
-    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Enable the output as ``~/enable true`` does (autostart: only with start_enabled)."""
-        enable = self._start_enabled if self._autostarting else True
-        return self._transition('activate', lambda now: self.lifecycle.activate(now, enable))
-
-    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Disable the output as ``~/enable false`` does (active -> inactive)."""
-        return self._transition('deactivate', self.lifecycle.deactivate)
-
-    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Close the backend (inactive -> unconfigured)."""
-        return self._transition('cleanup', self.lifecycle.cleanup)
-
-    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Output zero and close the backend (-> finalized)."""
-        return self._transition('shutdown', self.lifecycle.shutdown)
-
-    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Output zero and close the backend (error processing -> unconfigured)."""
-        return self._transition('error processing', self.lifecycle.error)
-
-    def _transition(self, name: str, action: Callable[[float], Outcome]
-                    ) -> TransitionCallbackReturn:
-        """Run one transition under the loop's lock; log and report a failure at ERROR."""
-        log = self.get_logger()
-        try:
-            with self._lock:
-                outcome = action(time.monotonic())
-                self._update_timers()
-        except Exception as err:  # noqa: B902 - rclpy would turn it into ERROR without a word
-            self.lifecycle.failure = f'{name} raised {err!r}'
-            log.error(f'lifecycle {name}: {self.lifecycle.failure}')
-            self._next_diag_s = 0.0  # on /diagnostics at the next housekeeping
-            return TransitionCallbackReturn.ERROR
-        if not outcome.ok:
-            log.error(f'lifecycle: {outcome.reason}')
-            self._next_diag_s = 0.0
-            return TransitionCallbackReturn.FAILURE
-        log.info(f'lifecycle {name}: {self.lifecycle.state}')
-        if not self._autostarting:
-            self._next_diag_s = 0.0
-        return TransitionCallbackReturn.SUCCESS
 
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response):
         with self._lock:
