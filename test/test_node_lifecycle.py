@@ -299,8 +299,8 @@ def test_lockstep_driver_goes_through_its_lifecycle_as_ros2_lifecycle_set_drives
     # stamped ahead of the sim time this client saw (it lags on a loaded host): the second one
     # is for a lag beyond the first's lead, a no-op after the first
     stamp = stamp_to_ns(last.header.stamp)
-    nh.publish_setpoints(client, f'{nh.NS}/setpoint', [(stamp + 2_000_000_000, target),
-                                                        (stamp + 8_000_000_000, target)])
+    setpoints = [(stamp + 2_000_000_000, target), (stamp + 8_000_000_000, target)]
+    nh.publish_setpoints(client, f'{nh.NS}/setpoint', setpoints)
     moved = states.find('position', lambda y: y > start_m + 0.7e-6, len(states))
     assert client.spin_until(lambda: moved() is not None, 60.0), log()
     # deactivate = ~/enable false: output zero from the next period on (token 0: disabled)
