@@ -76,6 +76,7 @@ class DriverConfig(Section):
     start_enabled: bool = param(False, 'Enable the output at start-up (sim tests and demos): '
                                 'the activation of lifecycle.autostart enables it; an '
                                 "explicit 'activate' always does")
+    lifecycle: LifecycleConfig = section(LifecycleConfig)
     start_subscribers: int = param(1, 'Lockstep: joint_states subscribers (the controller, a '
                                    'recorder, a test) matched before tick 0', low=1, high=64)
     diagnostics_period_s: float = param(1.0, 'Period of /diagnostics', unit='s', low=0.05,
@@ -88,7 +89,6 @@ class DriverConfig(Section):
     canopen: CanopenConfig = section(CanopenConfig)
     sim: SimulatedDeviceConfig = section(SimulatedDeviceConfig)
     realtime: RealtimeConfig = section(RealtimeConfig)
-    lifecycle: LifecycleConfig = section(LifecycleConfig)
 
 
 def check_driver(shared: SharedConfig, driver: DriverConfig) -> None:

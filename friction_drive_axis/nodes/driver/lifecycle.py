@@ -26,8 +26,7 @@ the axis'). While the backend is closed the loop ticks on without reading it
 :attr:`DriverLifecycle.failure` until the next transition succeeds.
 """
 
-from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import NamedTuple, Optional, Tuple
 
 from friction_drive_axis.errors import AxisError
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
@@ -38,15 +37,12 @@ ACTIVE = 'active'
 FINALIZED = 'finalized'
 
 
-@dataclass(frozen=True)
-class Outcome:
-    """The result of one transition."""
+class Outcome(NamedTuple):
+    """The result of one transition: ok, else why (and the backend's own error text)."""
 
     ok: bool
-    #: why it failed, a sentence ('' on success)
-    reason: str = ''
-    #: the backend's own error text, when it is the cause ('' otherwise)
-    cause: str = ''
+    reason: str = ''    # why it failed, a sentence ('' on success)
+    cause: str = ''     # the backend's error text, when it is the cause ('' otherwise)
 
 
 class DriverLifecycle:
