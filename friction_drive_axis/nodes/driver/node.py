@@ -13,8 +13,18 @@ between them). Topics, services and clock modes are documented in the README; in
   every refusal is a clean response with ``success = False`` and the reason;
 * parameter ``sim.fault``: a fault injected into the backend's simulated device, at start-up
   (before the backend opens) and on every set (``AxisBackend.inject_fault``); refused with the
-  reason by a backend without one. A backend that cannot open ends the process with one
-  sentence and exit code 1.
+  reason by a backend without one.
+
+A managed (lifecycle) node (:mod:`.managed_node`): rclpy's ``LifecycleNode`` serves
+``~/change_state``, ``~/get_state`` and the rest as ``ros2 lifecycle`` calls them, and each
+transition hands over to :class:`~friction_drive_axis.nodes.driver.lifecycle.DriverLifecycle`
+(configure opens the backend, activate enables the output through the path ``~/enable true``
+takes, deactivate disables, cleanup closes, shutdown and error processing zero the output and
+close). A failed
+transition is logged at ERROR and on ``/diagnostics`` with its reason, and nothing moves.
+``lifecycle.autostart`` (default) configures and activates at start; a backend that cannot
+open then ends the process with one sentence and exit code 1. While the backend is closed the
+loop still ticks (``joint_states`` without a reading, zero force; ``/clock`` in lockstep).
 
 In realtime the loop runs on a servo thread at absolute deadlines (:mod:`friction_drive_axis.
 nodes.realtime`): at each deadline it takes every command that arrived from a ``joint_command``
@@ -52,6 +62,8 @@ from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
 from friction_drive_axis.nodes.driver.commander import read_command
 from friction_drive_axis.nodes.driver.diagnostics import DriverDiagnostics, TakenStatus
+from friction_drive_axis.nodes.driver.lifecycle import DriverLifecycle
+from friction_drive_axis.nodes.driver.managed_node import ManagedDriver
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
 from friction_drive_axis.nodes.parameters import NodeConfig
 from friction_drive_axis.nodes.qos import (CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS,
@@ -80,12 +92,12 @@ LIVE_PARAMETERS = ('watchdog_timeout_s', 'lockstep_watchdog_timeout_s', 'force_l
 FAULT_PARAMETER = 'sim.fault'
 
 
-class AxisDriverNode(ServoAttachment, ClosingNode):
-    """The ``axis_driver`` node: one axis backend, ticked in lockstep or in real time."""
+class AxisDriverNode(ServoAttachment, ClosingNode, ManagedDriver):
+    """The ``axis_driver`` managed node: one axis backend, ticked in lockstep or in real time."""
 
     def __init__(self, composed: bool = False, **kwargs) -> None:
         """
-        Build the node; in realtime in a process of its own, start its servo thread.
+        Build the node (autostart: configured and active); in realtime start its servo thread.
 
         :param composed: in the ``axis_container``: the container runs :meth:`servo_cycle`
             and applies the process's real-time options.
@@ -102,7 +114,6 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
         self.shared = shared
         self.lockstep = shared.clock_mode == 'lockstep'
         self._diag_period_s = config.diagnostics_period_s
-        self._start_enabled = config.start_enabled
         self._start_subscribers = config.start_subscribers
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # core objects
@@ -110,7 +121,6 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
         self.backend.inject_fault(*split_fault(config.sim.fault))  # before the device starts
         self.add_on_set_parameters_callback(self._check_fault)
         self.add_post_set_parameters_callback(self._inject_fault)
-        self.backend.open()
         # realtime stamps: the node clock is the system clock unless use_sim_time (read once)
         stamp = (self._now_ns if self.lockstep or self.get_parameter('use_sim_time').value
                  else time.time_ns)
@@ -126,14 +136,15 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
         self._next_diag_s = time.monotonic() + self._diag_period_s
         self._diagnostics = DriverDiagnostics(self.loop, self.backend, shared.clock_mode,
                                               shared.rate_hz, time.monotonic())
+        self._init_managed(DriverLifecycle(self.loop, self.get_fully_qualified_name()),
+                           config.start_enabled)
         # publishers
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
         self._enabled_pub = self.create_publisher(Bool, ENABLED, ENABLED_QOS)
         self._clock_pub = (self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
                            if self.lockstep else None)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._truth_pub = (self.create_publisher(JointState, SIM_TRUE_STATE, TRUE_STATE_QOS)
-                           if self.backend.publishes_truth else None)
+        self._truth_pub = None  # created at the first configure (the backend says if it can)
         # subscriptions (realtime: taken by the servo thread at each deadline)
         if self.lockstep:
             self._command_sub = self.create_subscription(JointState, JOINT_COMMAND,
@@ -153,9 +164,11 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
             self._watchdog_timer = self.create_timer(shared.dt_s, self._on_fine_watchdog,
                                                      clock=self._steady, autostart=False)
         self.create_timer(HOUSEKEEPING_S, self._on_housekeeping, clock=self._steady)
+        if config.lifecycle.autostart:
+            self._autostart()
         self.get_logger().info(
             f'{self.backend.name} backend, {shared.clock_mode} at {shared.rate_hz:g} Hz, '
-            f'watchdog {self.backend.watchdog_timeout_s:g} s'
+            f'watchdog {self.backend.watchdog_timeout_s:g} s, lifecycle {self.lifecycle.state}'
             + (f', true state on {self._truth_pub.topic_name}' if self._truth_pub else '')
             + (', waiting for the controller' if self.lockstep else
                f', commands played out {_periods(shared.command_delay)} after their state'))
@@ -252,7 +265,7 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
 
     def _start(self) -> None:
         now = time.monotonic()
-        self.loop.start(now, self._start_enabled, arm=self.lockstep)
+        self.loop.start(now, self.lifecycle.enable_at_start, arm=self.lockstep)
         self._update_timers()
         self.get_logger().info(f'tick 0 ({self.shared.clock_mode})')
 
@@ -316,11 +329,24 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
                 self._watchdog_timer.cancel()
             self._update_timers()
 
+    # -- lifecycle hooks (the transitions: managed_node.py) -----------------------------------
+    def _configured(self) -> None:
+        """Create the true-state publisher at the first configure (the open backend tells)."""
+        if self._truth_pub is None and self.backend.publishes_truth:
+            self._truth_pub = self.create_publisher(JointState, SIM_TRUE_STATE, TRUE_STATE_QOS)
+
+    def _diagnostics_soon(self) -> None:
+        """Publish /diagnostics at the next housekeeping (a transition's outcome)."""
+        self._next_diag_s = 0.0
+
     # -- services (under the loop's lock: the servo thread runs meanwhile) -------------------
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response):
         now = time.monotonic()
         with self._lock:
+            refusal = self.lifecycle.enable_refusal() if request.data else None
             try:
+                if refusal is not None:  # disabling is never refused: the output is off
+                    raise AxisError(refusal)
                 if request.data:
                     changed = self.loop.enable(now)
                     response.message = 'enabled' if changed else 'already enabled'
@@ -399,11 +425,12 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
         self._next_diag_s = taken.now_s + self._diag_period_s
         values = self._diagnostics.values(taken)
         values.append(('composed', str(self.composed)))
+        values.append(('lifecycle', self.lifecycle.state))
         if self.servo is not None:
             values += self.servo.diagnostic_values()
         commanders = self._command_sub.get_publisher_count()
         values.append(('joint_command_publishers', str(commanders)))
-        level, message = taken.level, taken.message
+        level, message = self.lifecycle.status(taken.level, taken.message)
         if level != 'error' and commanders > 1:  # one commander only (a token per enable)
             level, message = 'error', (f'{commanders} publishers on {JOINT_COMMAND}: one '
                                        'commander only (commands without the enable token '
