@@ -40,8 +40,8 @@
         counts_signal: ENC_COUNTS
         counter_signal: FB_COUNTER
         enabled_signal: FB_ENABLED
-        fault_signals: [FB_FAULT, FB_ENCODER_ERROR]
-        warning_signals: [FB_CMD_TIMEOUT, FB_CMD_ERROR]
+        fault_signals: [FB_FAULT, FB_ENCODER_ERROR, FB_CMD_TIMEOUT, FB_CMD_ERROR]
+        # warning_signals (counted, no fault): none by default
         timestamp_signal: FB_TIMESTAMP
         timestamp_lsb_s: 1.0e-6
         checksum_signal: ''

@@ -83,7 +83,8 @@ def test_feedback_frame_literal_bytes():
     assert c.encode_feedback(-5, 3, True, ['FB_FAULT'], [], 70000) == data
     warn = c.decode_feedback(bytes.fromhex('00e1f505_18_ff_0000'.replace('_', '')))
     assert warn.counts == 100_000_000 and warn.enabled is False
-    assert warn.warnings == ('FB_CMD_TIMEOUT', 'FB_CMD_ERROR') and warn.faults == ()
+    # the module zeroed its output / rejected a command: faults by default (issue 13)
+    assert warn.faults == ('FB_CMD_TIMEOUT', 'FB_CMD_ERROR') and warn.warnings == ()
     assert warn.counter == 255
     assert c.feedback.frame_id == 0x181 and c.feedback.dlc == 8
 

@@ -259,7 +259,7 @@ def test_module_fault_bit_trips_and_is_counted_once(rig):
     assert_output_zeroed(rig)
 
 
-def test_a_corrupt_command_is_rejected_by_the_module_and_reported(rig):
+def test_a_corrupt_command_is_rejected_by_the_module_reported_and_trips(rig):
     rig.step()
     intruder = can.Bus(interface='virtual', channel=rig.backend.can_config.channel,
                        ignore_config=True)
@@ -275,5 +275,43 @@ def test_a_corrupt_command_is_rejected_by_the_module_and_reported(rig):
     assert rig.device.counters['rejected_checksum'] == 1
     rig.step()      # the corrupt command was not applied: still equal to the reference
     assert rig.counter('can_status_fb_cmd_error') == 1
-    assert rig.backend.fault is None
+    # the module rejected a command: FB_CMD_ERROR is a fault (a command was lost)
+    assert rig.backend.fault == 'module fault: FB_CMD_ERROR'
+    assert_output_zeroed(rig)
+
+
+@pytest.mark.parametrize('fault, reason', [
+    ('cmd_timeout', 'module fault: FB_CMD_TIMEOUT'),
+    ('bad_checksum 2', 'module fault: FB_CMD_ERROR'),
+    ('fault_bit', 'module fault: FB_FAULT'),
+    ('fault_bit FB_ENCODER_ERROR', 'module fault: FB_ENCODER_ERROR'),
+    ('bus_off', 'CAN bus-off'),
+    ('drop_feedback 50', 'stale feedback'),
+])
+def test_each_fault_of_the_modules_menu_trips_with_its_reason(rig, fault, reason):
     rig.step()
+    rig.backend.inject_fault(*fault.partition(' ')[::2])
+    for _ in range(2 * STALE + 2):
+        try:
+            rig.write()
+            rig.backend.read()
+        except BackendError:
+            pass
+        if rig.backend.fault is not None:
+            break
+    assert rig.backend.fault == reason
+    rig.backend.inject_fault('')    # healed: the axis' fault stays latched
+    assert_output_zeroed(rig)
+    rig.backend.reset_fault()
+    rig.backend.enable()
+    rig.backend.write_command(0.0, 0.0)
+    assert rig.backend.read() is not None and rig.backend.enabled
+
+
+def test_the_modules_menu_refuses_what_it_cannot_do(rig):
+    menu = rig.backend.fault_menu()
+    assert 'drop_feedback N' in menu.describe() and 'bus_off' in menu.describe()
+    for text, why in (('fault_bit FB_CMD_ERROR', 'one of the DBC fault bits'),
+                      ('drop_feedback 0', 'an integer in'), ('cmd_timeout 3', 'takes no value')):
+        with pytest.raises(ValueError, match=why):
+            rig.backend.check_fault(*text.partition(' ')[::2])

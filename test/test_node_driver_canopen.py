@@ -13,7 +13,7 @@ stays zero, and the driver recovers with ``~/reset_fault`` + ``~/enable``.
 
 import time
 
-from friction_drive_axis import cdr
+from driver_fault_rig import DRIVER, FaultRig
 from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
 from friction_drive_axis.core.steps.plans import make_plan, step_sizes
 from friction_drive_axis.nodes import messages
@@ -21,10 +21,8 @@ from friction_drive_axis.share import config_path
 import node_helpers as nh
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-DRIVER = f'{nh.NS}/axis_driver'
 
 
 def canopen_config(overrides):
@@ -72,79 +70,20 @@ def test_canopen_backend_lockstep_run_equals_simulation_bit_for_bit(ros_graph):
     assert status.get('backend.canopen_feedback_timeouts', '0') == '0'
 
 
-class Rig:
-    """A lockstep driver (canopen) + controller holding position, watched by a client."""
-
-    def __init__(self, graph) -> None:
-        config = canopen_config({'driver.diagnostics_period_s': 0.1,
-                                 'driver.canopen.heartbeat_ms': 50,
-                                 'driver.canopen.heartbeat_timeout_s': 0.5,
-                                 'driver.canopen.state_timeout_s': 0.2})
-        params = nh.write_config(config, graph.work_dir / 'canopen_faults.yaml')
-        self.period_ns = config.shared.period_ns
-        self.graph = graph
-        self.client = graph.client()
-        self.diagnostics = nh.Diagnostics(self.client)
-        self.enabled = nh.subscribe_enabled(self.client)
-        self.states = nh.Recorder(self.client, JointState, f'{nh.NS}/joint_states')
-        self.controller = graph.spawn('controller', params, namespace=nh.NS)
-        self.driver = graph.spawn('driver', params, namespace=nh.NS)
-        self.wait_running()
-
-    def log(self) -> str:
-        return self.graph.output(self.driver)[-3000:]
-
-    def wait_running(self) -> None:
-        """Wait until enabled and 200 more states came (in lockstep each one was answered)."""
-        assert self.client.spin_until(lambda: self.enabled and self.enabled[-1], 60.0), \
-            self.log()
-        start = len(self.states)
-        assert self.client.spin_until(lambda: len(self.states) > start + 200, 30.0), self.log()
-
-    def efforts(self, start: int, from_ns: int = 0):
-        """Return the effort of the states received from index ``start``, stamped >= from_ns."""
-        out = []
-        for _, data in self.states.raw[start:]:
-            stamp_ns, effort = cdr.decode_first(data, 2)
-            if stamp_ns >= from_ns:
-                out.append(effort)
-        return out
-
-    def inject(self, fault: str) -> None:
-        result = self.client.set_parameters(DRIVER, {'sim.fault': fault})[0]
-        assert result.successful, result.reason
-
-    def expect_fault(self, fault: str, prefix: str):
-        """Inject ``fault``; wait for the latched fault; check the output stays zero."""
-        since = time.monotonic()
-        self.inject(fault)
-        status = self.diagnostics.wait(DRIVER, lambda v: v['fault'].startswith(prefix), 15.0,
-                                       since)
-        assert status['_message'].startswith('fault latched: ' + prefix)
-        assert self.client.spin_until(lambda: self.enabled[-1] is False, 5.0), self.log()
-        self.inject('')   # heal the simulated drive; the axis fault stays latched
-        # the states of ticks after the one the fault was reported at (stamps: k T)
-        from_ns = int(status['ticks']) * self.period_ns
-        start = len(self.states)
-        assert self.client.spin_until(lambda: len(self.efforts(start, from_ns)) > 50, 20.0), \
-            self.log()
-        assert all(e == 0.0 for e in self.efforts(start, from_ns)), \
-            f'output not zero after {fault}'
-        return status
-
-    def recover(self) -> None:
-        reply = nh.trigger(self.client, f'{DRIVER}/reset_fault')
-        assert reply.success, reply.message
-        reply = nh.set_bool(self.client, f'{DRIVER}/enable', True)
-        assert reply.success, reply.message
-        self.wait_running()
+def fault_rig(graph) -> FaultRig:
+    """Return a lockstep driver (canopen) + controller holding position, fast heartbeat."""
+    return FaultRig(graph, canopen_config({'driver.diagnostics_period_s': 0.1,
+                                           'driver.canopen.heartbeat_ms': 50,
+                                           'driver.canopen.heartbeat_timeout_s': 0.5,
+                                           'driver.canopen.state_timeout_s': 0.2}),
+                    'canopen_faults.yaml')
 
 
 def test_drive_faults_injected_into_the_running_driver(ros_graph):
-    rig = Rig(ros_graph)
-    result = rig.client.set_parameters(DRIVER, {'sim.fault': 'bogus 1'})[0]
+    rig = fault_rig(ros_graph)
+    result = rig.set_fault('bogus 1')
     assert not result.successful and 'emcy CODE' in result.reason   # the drive's menu
-    result = rig.client.set_parameters(DRIVER, {'sim.fault': 'emcy 12'})[0]
+    result = rig.set_fault('emcy 12')
     assert not result.successful and 'an integer in [0x1000, 0xffff]' in result.reason
 
     status = rig.expect_fault('emcy 0x2310', 'drive EMCY 0x2310')

@@ -20,13 +20,17 @@ from abc import ABC, abstractmethod
 from collections import Counter
 from dataclasses import dataclass
 import math
-from typing import Dict, Optional, Tuple
+from typing import Callable, Dict, Optional, Tuple
 
 from friction_drive_axis.core.config.driver import DriverConfig, watchdog_timeout_s
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.actuator import ForceDac
 from friction_drive_axis.errors import BackendError, BackendStateError, ConfigurationError
 from friction_drive_axis.hardware.fault_injection import FAULT_PARAMETER, FaultMenu
+
+#: a blocking wait of a backend (lockstep feedback) is cut in slices this long at most, and the
+#: driver is served between them (:meth:`AxisBackend.serve_wait`) [s]
+WAIT_SLICE_S = 0.002
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,9 @@ class AxisBackend(ABC):
         #: read() hands the true state along (a simulated axis with publish_true_state; set
         #: by open())
         self.publishes_truth = False
+        #: called between the slices of a blocking wait (:meth:`serve_wait`): the driver serves
+        #: an estop that came meanwhile; returns True when it latched a fault
+        self.wait_hook: Optional[Callable[[], bool]] = None
 
     # -- lifecycle -----------------------------------------------------------------------------
     @property
@@ -183,6 +190,18 @@ class AxisBackend(ABC):
         fb = Feedback(position, velocity, counts, tick, applied, truth)
         self._previous = fb
         return fb
+
+    def serve_wait(self) -> None:
+        """
+        Let the driver act during a blocking wait (between slices of :data:`WAIT_SLICE_S`).
+
+        :raises BackendStateError: the driver latched a fault meanwhile (an estop): the wait
+            ends, the output is already zero.
+        """
+        hook = self.wait_hook
+        if hook is not None and hook():
+            self.counters['waits_cut'] += 1
+            raise BackendStateError(f'wait ended: fault latched ({self.fault})')
 
     def feed_watchdog(self, now_s: float) -> None:
         """Note that a command arrived at ``now_s`` (arms the watchdog while enabled)."""

@@ -57,10 +57,13 @@ class CanFeedbackConfig(Section):
                                 read_only=True)
     enabled_signal: str = param('FB_ENABLED', "Output-enabled status bit ('' = none)",
                                 read_only=True)
-    fault_signals: StrTuple = param(StrTuple(('FB_FAULT', 'FB_ENCODER_ERROR')), 'Status bits '
-                                    'that fault the axis when set', read_only=True)
-    warning_signals: StrTuple = param(StrTuple(('FB_CMD_TIMEOUT', 'FB_CMD_ERROR')), 'Status '
-                                      'bits that are counted (not a fault)', read_only=True)
+    fault_signals: StrTuple = param(StrTuple(('FB_FAULT', 'FB_ENCODER_ERROR', 'FB_CMD_TIMEOUT',
+                                              'FB_CMD_ERROR')),
+                                    'Status bits that fault the axis when set (the module '
+                                    'zeroed its output or rejected a command: a fault too)',
+                                    read_only=True)
+    warning_signals: StrTuple = param(StrTuple(()), 'Status bits that are counted (not a '
+                                      'fault)', read_only=True)
     timestamp_signal: str = param('FB_TIMESTAMP', "Unsigned wrapping device timestamp ('' = "
                                   'none)', read_only=True)
     timestamp_lsb_s: float = param(1e-6, 'One count of the device timestamp', unit='s',

@@ -33,13 +33,17 @@ counter jump (lost frames)    sample used, velocity over the real gap      trips
                                                                            >= stale_periods
 stale feedback                lockstep: BackendTimeoutError per timed-out  trips after
                               cycle; free-running: wall time               stale_periods
-module fault bits             sample used                                  trips
+module fault bits (also       sample used                                  trips
+FB_CMD_TIMEOUT, FB_CMD_ERROR)
 bus error (send/receive)      BackendError from the python-can error       trips
 bus-off (error frame, state)  counted                                      trips
 ============================  ===========================================  ==================
 
 A trip zeroes the output at once: a command with ENABLE = 0 repeating the last counter (which
-replaces the current period's command instead of starting a new one).
+replaces the current period's command instead of starting a new one). The lockstep wait for
+feedback is cut into slices of :data:`~friction_drive_axis.hardware.backend.WAIT_SLICE_S`, between
+which the driver serves an ``~/estop`` (its executor is blocked in the wait). The simulated
+module's faults are offered to the driver's ``sim.fault`` (:meth:`CanBackend.fault_menu`).
 """
 
 import time
@@ -52,12 +56,13 @@ from friction_drive_axis.core.config.driver import DriverConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
-from friction_drive_axis.hardware.backend import AxisBackend
+from friction_drive_axis.hardware.backend import AxisBackend, WAIT_SLICE_S
 from friction_drive_axis.hardware.can.bus_link import BusWrapper, CanLink
 from friction_drive_axis.hardware.can.codec import AxisIoCodec
 from friction_drive_axis.hardware.can.feedback_monitor import FeedbackMonitor
 from friction_drive_axis.hardware.can.layout import frame_bits_worst_case
 from friction_drive_axis.hardware.can.sim_device import SimulatedCanDevice
+from friction_drive_axis.hardware.fault_injection import FaultMenu
 
 
 class CanBackend(AxisBackend):
@@ -233,7 +238,7 @@ class CanBackend(AxisBackend):
         grace = self.can_config.open_timeout_s
         fresh = False
         while True:
-            msg, budget = self.link.recv_timed(budget)
+            msg, budget = self._recv_sliced(budget)
             if msg is None:
                 if grace > 0.0 and self._module_late():
                     self.counters['can_module_late'] += 1
@@ -254,6 +259,22 @@ class CanBackend(AxisBackend):
         self._stale(f'no feedback frame within {self.can_config.feedback_timeout_s!r} s',
                     self._timeouts + 1 >= self._stale_limit)
 
+    def _recv_sliced(self, budget_s: float) -> Tuple[Optional[can.Message], float]:
+        """
+        Receive within a budget in slices of :data:`WAIT_SLICE_S`, serving the driver between.
+
+        Between slices :meth:`~friction_drive_axis.hardware.backend.AxisBackend.serve_wait`
+        lets the driver act on an ``~/estop`` that came during the wait (its executor is blocked
+        here); if that latched a fault the wait ends with BackendStateError.
+        """
+        while True:
+            step = min(budget_s, WAIT_SLICE_S)
+            msg, left = self.link.recv_timed(step)
+            budget_s -= step - left
+            if msg is not None or budget_s <= 0.0:
+                return msg, budget_s
+            self.serve_wait()
+
     def _module_late(self) -> bool:
         """
         Whether the in-process simulated module has not yet handled what was sent to it.
@@ -265,8 +286,8 @@ class CanBackend(AxisBackend):
         device = self.device
         if device is None or not self.lockstep or not device.running:
             return False
-        counter, requests = device.handled
-        return (counter != self.link.sent_counter
+        commands, requests = device.handled
+        return (commands < self.link.commands_sent
                 or requests < self.counters['can_remote_requests'])
 
     def _anchor(self) -> None:
@@ -309,7 +330,11 @@ class CanBackend(AxisBackend):
             self.trip('stale feedback')
         raise BackendTimeoutError(f'CAN feedback stale: {why}')
 
-    # -- diagnostics ---------------------------------------------------------------------------
+    # -- diagnostics and fault injection -------------------------------------------------------
+    def fault_menu(self) -> Optional[FaultMenu]:
+        """Return the simulated module's faults (``sim.fault``; None with a real module)."""
+        return None if self.device is None else self.device.faults()
+
     def _diagnostics(self) -> Dict[str, str]:
         cfg = self.can_config
         s = self.monitor.sample
@@ -322,7 +347,8 @@ class CanBackend(AxisBackend):
                'can_bus_state': state.name if state is not None else '',
                'can_tick': str(s.tick) if s is not None else '',
                'can_device_time_s': repr(device_time) if device_time is not None else '',
-               'can_last_frame_error': self.monitor.last_frame_error}
+               'can_last_frame_error': self.monitor.last_frame_error,
+               'can_fault_signals': ' '.join(self.codec.fault_names)}
         if self.device is not None:
             out.update({f'can_module_{k}': str(v)
                         for k, v in sorted(self.device.counters.items())})

@@ -81,6 +81,8 @@ class CanLink:
         self.bus: Optional[can.BusABC] = None
         #: rolling counter of the last command that went out (None: none yet)
         self.sent_counter: Optional[int] = None
+        #: command frames sent since the link was made
+        self.commands_sent = 0
 
     # -- lifecycle -----------------------------------------------------------------------------
     def open(self) -> None:  # noqa: A003 (the name python-can and files use)
@@ -127,6 +129,7 @@ class CanLink:
         self._send(can.Message(arbitration_id=frame.frame_id, data=data,
                                is_extended_id=frame.is_extended), trip_on_error)
         self.sent_counter = counter
+        self.commands_sent += 1
 
     def request_sample(self) -> None:
         """Ask the module for its current sample with a remote frame (if ``remote_request``)."""

@@ -130,6 +130,24 @@ class AxisIoCodec:
         if fc.checksum_signal:
             fb.use_checksum(fc.checksum_signal)
 
+    @property
+    def fault_names(self) -> Tuple[str, ...]:
+        """Return the feedback's fault bits (``can.feedback.fault_signals``)."""
+        return self._fault_names
+
+    @property
+    def command_has_checksum(self) -> bool:
+        """Tell whether command frames carry a checksum that is written and verified."""
+        return self.command.checksum_byte is not None and self.checksum_enabled
+
+    def corrupt_command_checksum(self, data: Union[bytes, bytearray]) -> bytes:
+        """Return a command payload with every bit of its checksum flipped (fault injection)."""
+        out = bytearray(data)
+        i = self.command.checksum_byte
+        if i is not None and i < len(out):
+            out[i] ^= 0xFF
+        return bytes(out)
+
     # -- scaling -------------------------------------------------------------------------------
     def code_from_force(self, force_n: float) -> int:
         """Return the DAC code the plant would apply for ``force_n`` (no sign, no wire)."""

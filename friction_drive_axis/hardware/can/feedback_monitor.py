@@ -4,9 +4,10 @@ The feedback frames the CAN backend receives: checked, counted, and the sample t
 Every fault is counted in the backend's counters (keys ``can_*``, shown in its diagnostics) and
 handled as the table of :mod:`~friction_drive_axis.hardware.can.backend` says: bad frames are
 dropped, duplicates dropped, counter jumps used (a jump of ``can.stale_periods`` or more trips),
-module fault bits and bus-off trip. Status bits are counted on their rising edges, not in
-every frame. The sample's tick is the unwrapped rolling counter; its device timestamp is
-unwrapped the same way.
+module fault bits (``can.feedback.fault_signals``: by default also ``FB_CMD_TIMEOUT``, the module
+zeroed its output, and ``FB_CMD_ERROR``, it rejected a command) and bus-off trip. Status bits
+are counted on their rising edges, not in every frame. The sample's tick is the unwrapped
+rolling counter; its device timestamp is unwrapped the same way.
 """
 
 from collections import Counter

@@ -12,15 +12,19 @@ process). Behaviour, as a real module would implement it:
   a remote frame on the feedback ID is answered with the current sample.
 * **free-running**: the module samples on its own clock at the servo rate and sends every sample;
   the command latched at a period boundary is held for that period; without a valid command for
-  ``command_timeout_s`` the output goes to zero and ``FB_CMD_TIMEOUT`` is reported.
+  ``command_timeout_s`` an enabled output goes to zero and ``FB_CMD_TIMEOUT`` is reported.
 * Rejected commands (length, checksum) are not applied and set ``FB_CMD_ERROR`` in the next
   sample; a counter gap is applied and reported the same way.
 
-Fault injection hooks for tests (thread-safe; they act on the next frames the module sends):
-:meth:`SimulatedCanDevice.send_wrong_dlc`, :meth:`~SimulatedCanDevice.send_unknown_id`,
+Fault injection (thread-safe; each acts on the next frames the module sends or receives): the
+hooks :meth:`SimulatedCanDevice.send_wrong_dlc`, :meth:`~SimulatedCanDevice.send_unknown_id`,
 :meth:`~SimulatedCanDevice.jump_counter`, :meth:`~SimulatedCanDevice.silence`,
-:meth:`~SimulatedCanDevice.set_fault`; transport faults through
-:class:`~friction_drive_axis.hardware.can_fault_bus.FaultInjectingBus`.
+:meth:`~SimulatedCanDevice.set_fault`, :meth:`~SimulatedCanDevice.corrupt_commands`,
+:meth:`~SimulatedCanDevice.command_timeout` and :meth:`~SimulatedCanDevice.bus_off`, offered to
+the driver's ``sim.fault`` parameter as a
+:class:`~friction_drive_axis.hardware.fault_injection.FaultMenu` (:meth:`~SimulatedCanDevice.
+faults`); transport faults through
+:class:`~friction_drive_axis.hardware.can_fault_bus.FaultInjectingBus` (tests).
 """
 
 from collections import Counter
@@ -31,9 +35,14 @@ from typing import Optional, Tuple
 import can
 
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
-from friction_drive_axis.hardware.can.bus_link import BusWrapper
+from friction_drive_axis.hardware.can.bus_link import BusWrapper, CAN_ERR_BUSOFF
 from friction_drive_axis.hardware.can.codec import AxisIoCodec, FrameError
+from friction_drive_axis.hardware.fault_injection import (FaultMenu, InjectableFault, integer,
+                                                          no_value)
 from friction_drive_axis.timebase import ns_to_s
+
+#: the status bits the module sets about the commands it receives (not latched faults)
+COMMAND_STATUS_BITS = ('FB_CMD_TIMEOUT', 'FB_CMD_ERROR')
 
 
 class SimulatedCanDevice:
@@ -76,8 +85,10 @@ class SimulatedCanDevice:
         self._code = 0
         self._enable = False
         self._last_counter: Optional[int] = None
-        #: (counter of the last command handled, remote requests handled), set once answered
-        self.handled: Tuple[Optional[int], int] = (None, 0)
+        self._command_frames = 0
+        #: (command frames handled - applied or rejected -, remote requests handled), set once
+        #: answered
+        self.handled: Tuple[int, int] = (0, 0)
         self._last_command_s = 0.0
         self._enabled_last_period = False
         self._cmd_error = False
@@ -90,6 +101,9 @@ class SimulatedCanDevice:
         self._unknown_id = 0x7FF
         self._silent = 0
         self._faults: Tuple[str, ...] = ()
+        self._corrupt = 0           # commands received with a corrupt checksum (-1: all)
+        self._timed_out = False     # act as if commands stopped (output off, FB_CMD_TIMEOUT)
+        self._bus_off = False       # send nothing after one bus-off error frame
 
     # -- lifecycle -----------------------------------------------------------------------------
     @property
@@ -151,6 +165,76 @@ class SimulatedCanDevice:
         with self._lock:
             self._faults = tuple(names)
 
+    def corrupt_commands(self, count: int = -1) -> None:
+        """Receive the next ``count`` commands with a corrupt checksum (-1: until healed)."""
+        with self._lock:
+            self._corrupt = count
+
+    def command_timeout(self, on: bool = True) -> None:
+        """Act as if commands stopped: output off, ``FB_CMD_TIMEOUT`` in every sample."""
+        with self._lock:
+            self._timed_out = on
+
+    def bus_off(self, on: bool = True) -> None:
+        """Go bus-off: one error frame (``CAN_ERR_BUSOFF``), then nothing until healed."""
+        with self._lock:
+            self._bus_off = on
+        if on and self.bus is not None:
+            try:
+                self.bus.send(can.Message(arbitration_id=CAN_ERR_BUSOFF, is_error_frame=True,
+                                          dlc=8, data=bytes(8)))
+            except can.CanError:
+                self.counters['bus_errors'] += 1
+
+    def heal(self) -> None:
+        """End every injected condition (the axis' latched fault stays: ``~/reset_fault``)."""
+        self.silence(0)
+        self.set_fault()
+        self.corrupt_commands(0)
+        self.command_timeout(False)
+        self.bus_off(False)
+        with self._lock:
+            self._wrong_dlc = 0
+            self._unknown = 0
+
+    def faults(self) -> FaultMenu:
+        """Return the faults this module simulates (the driver's ``sim.fault``)."""
+        count = integer(1, 10**6)
+        # the bits the module latches itself (FB_CMD_*: the faults below set them)
+        fault_bits = tuple(n for n in self.codec.fault_names if n not in COMMAND_STATUS_BITS)
+
+        def fault_bit(text: str) -> str:
+            name = text or (fault_bits[0] if fault_bits else '')
+            if name not in fault_bits:
+                raise ValueError(f'one of the DBC fault bits {", ".join(fault_bits)}, '
+                                 f'got {text!r}')
+            return name
+
+        def corrupt(text: str) -> int:
+            if not self.codec.command_has_checksum:
+                raise ValueError('the command frame has no checksum (can.checksum, '
+                                 'can.command.checksum_signal)')
+            return count(text) if text else -1
+        return FaultMenu('simulated CAN I/O module', [
+            InjectableFault('drop_feedback', 'N', 'send none of the next N feedback frames '
+                            '(the plant keeps running)', count, self.silence),
+            InjectableFault('fault_bit', '[NAME]', 'report the fault bit NAME (default the '
+                            "DBC's first) in every sample, output off, until healed",
+                            fault_bit, self.set_fault),
+            InjectableFault('bad_checksum', '[N]', 'receive the next N commands (none: every '
+                            'one until healed) with a corrupt checksum: rejected, not applied, '
+                            'FB_CMD_ERROR reported', corrupt, self.corrupt_commands),
+            InjectableFault('cmd_timeout', '', 'act as if commands stopped: output off, '
+                            'FB_CMD_TIMEOUT in every sample, until healed', no_value,
+                            lambda _: self.command_timeout(True)),
+            InjectableFault('bus_off', '', 'go bus-off: one bus-off error frame, then no '
+                            'frame at all until healed', no_value, lambda _: self.bus_off(True)),
+            InjectableFault('wrong_dlc', 'N', 'send the next N feedback frames one byte short',
+                            count, self.send_wrong_dlc),
+            InjectableFault('counter_jump', 'N', 'skip N values of the feedback counter (lost '
+                            'samples)', count, self.jump_counter),
+        ], self.heal)
+
     # -- the module ----------------------------------------------------------------------------
     def _run_lockstep(self) -> None:
         bus = self.bus
@@ -164,13 +248,19 @@ class SimulatedCanDevice:
                 if self._stop.is_set():
                     return
                 continue
-            if self._is_sample_request(msg):
+            if self._bus_off:   # received, answered never (handled: not late, silent)
+                self.counters['bus_off_dropped'] += 1
+                if self._is_sample_request(msg):
+                    self.counters['remote_requests'] += 1
+                elif self.codec.command.carries(msg):
+                    self._command_frames += 1
+            elif self._is_sample_request(msg):
                 self.counters['remote_requests'] += 1
                 self._send_sample()
             elif self._take_command(msg):
                 self._advance(self._code if self._enable else 0, self._enable)
                 self._send_sample()
-            self.handled = (self._last_counter, self.counters['remote_requests'])
+            self.handled = (self._command_frames, self.counters['remote_requests'])
 
     def _run_free(self) -> None:
         bus = self.bus
@@ -179,7 +269,8 @@ class SimulatedCanDevice:
         while not self._stop.is_set():
             self._send_sample()
             now = time.monotonic()
-            if now - self._last_command_s > self.command_timeout_s:
+            if self._enable and now - self._last_command_s > self.command_timeout_s:
+                # (an output that is off has nothing to time out: no FB_CMD_TIMEOUT at start-up)
                 self._cmd_timeout = True
                 self._enable = False
             code, enable = (self._code if self._enable else 0), self._enable
@@ -211,8 +302,15 @@ class SimulatedCanDevice:
         if not self.codec.command.carries(msg) or msg.is_remote_frame or msg.is_error_frame:
             self.counters['ignored_frames'] += 1
             return False
+        self._command_frames += 1
+        data = msg.data
+        with self._lock:
+            corrupt = self._corrupt != 0
+            self._corrupt -= self._corrupt > 0
+        if corrupt:   # the checksum byte damaged on the way in: the decode rejects it
+            data = self.codec.corrupt_command_checksum(data)
         try:
-            cmd = self.codec.decode_command(msg.data)
+            cmd = self.codec.decode_command(data)
         except FrameError as err:
             self.counters['rejected_' + err.kind] += 1
             self._cmd_error = True
@@ -232,7 +330,7 @@ class SimulatedCanDevice:
         return True
 
     def _advance(self, code: int, enable: bool) -> None:
-        if self._faults:
+        if self._faults or self._timed_out:
             code, enable = 0, False
         self.plant.apply_code(code)
         self._enabled_last_period = enable
@@ -247,6 +345,8 @@ class SimulatedCanDevice:
     def _send_sample(self) -> None:
         codec = self.codec
         with self._lock:
+            if self._bus_off:
+                return
             if self._silent:
                 self._silent -= 1
                 self.counters['silenced'] += 1
@@ -261,7 +361,8 @@ class SimulatedCanDevice:
         fit = codec.saturate_counts(counts)
         if fit != counts:
             faults = faults + ('FB_ENCODER_ERROR',)
-        warnings = tuple(name for name, on in (('FB_CMD_TIMEOUT', self._cmd_timeout),
+        warnings = tuple(name for name, on in (('FB_CMD_TIMEOUT',
+                                                self._cmd_timeout or self._timed_out),
                                                ('FB_CMD_ERROR', self._cmd_error)) if on)
         self._cmd_error = False
         known = codec.feedback_signals  # another module's DBC may lack some status bits

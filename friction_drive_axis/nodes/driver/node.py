@@ -52,6 +52,7 @@ from friction_drive_axis.nodes import messages
 from friction_drive_axis.nodes.closing import ClosingNode
 from friction_drive_axis.nodes.driver.commander import read_command
 from friction_drive_axis.nodes.driver.diagnostics import DriverDiagnostics, TakenStatus
+from friction_drive_axis.nodes.driver.estop_during_wait import EstopDuringWait
 from friction_drive_axis.nodes.driver.servo_loop import ServoLoop
 from friction_drive_axis.nodes.parameters import NodeConfig
 from friction_drive_axis.nodes.qos import (CLOCK_QOS, DIAGNOSTICS_QOS, ENABLED_QOS, LOOP_QOS,
@@ -142,7 +143,8 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
             self._command_sub = TakeOnlySubscription(self, JointState, JOINT_COMMAND, LOOP_QOS)
         # services
         self.create_service(SetBool, '~/enable', self._on_enable)
-        self.create_service(Trigger, '~/estop', self._on_estop)
+        estop = self.create_service(Trigger, '~/estop', self._on_estop)
+        self.backend.wait_hook = EstopDuringWait(estop, self._estop)  # served in a CAN wait
         self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
         self.create_service(Trigger, '~/set_zero', self._on_set_zero)
         # timers (steady clock: wall time that never jumps); lockstep: the free-run timer and
@@ -336,8 +338,12 @@ class AxisDriverNode(ServoAttachment, ClosingNode):
 
     def _on_estop(self, request: Trigger.Request, response: Trigger.Response):
         with self._lock:
-            self.loop.estop(time.monotonic())
-            self._update_timers()
+            return self._estop(request, response)
+
+    def _estop(self, request: Trigger.Request, response: Trigger.Response):
+        """Stop (the loop's lock held: a service callback, or a backend wait's slice)."""
+        self.loop.estop(time.monotonic())
+        self._update_timers()
         response.success = True
         response.message = 'estop: output zero, fault latched (call ~/reset_fault, ~/enable)'
         return response
