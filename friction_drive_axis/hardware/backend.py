@@ -26,6 +26,7 @@ from friction_drive_axis.core.config.driver import DriverConfig, watchdog_timeou
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.actuator import ForceDac
 from friction_drive_axis.errors import BackendError, BackendStateError, ConfigurationError
+from friction_drive_axis.hardware.braking import BrakingStop, QuickStop
 from friction_drive_axis.hardware.fault_injection import FAULT_PARAMETER, FaultMenu
 
 #: a blocking wait of a backend (lockstep feedback) is cut in slices this long at most, and the
@@ -267,6 +268,16 @@ class AxisBackend(ABC):
     def _require_open(self) -> None:
         if not self._is_open:
             raise BackendStateError(f'{self.name} backend is not open')
+
+    def quick_stop(self) -> QuickStop:
+        """
+        Return how this axis stops at a travel limit (the driver's servo loop runs it).
+
+        The generic stop: the driver commands the available force against the motion until the
+        carriage stands, then latches the fault (:class:`~.braking.BrakingStop`). A device with
+        a quick stop of its own (a CiA 402 drive) returns a :class:`~.braking.DeviceQuickStop`.
+        """
+        return BrakingStop(self.shared.mass_eq_kg, self.shared.dt_s)
 
     # -- fault injection into a simulated device -----------------------------------------------
     def fault_menu(self) -> Optional[FaultMenu]:

@@ -11,8 +11,11 @@ lifecycle driver will use is in brackets):
                        0x0006, 0x0007, 0x000F), confirmed by the statusword
 ``disable()``          [deactivate] disable operation 0x0007 (switched on: no torque)
 ``reset_fault()``      fault reset edge 0x0080, then 0x0006, 0x0007: switched on again
-``trip()``, estop,     the drive's quick stop 0x0002 at once (0x605A decides how it stops),
-watchdog, travel       and in every RPDO until enabled again
+``trip()``, estop,     the drive's quick stop 0x0002 at once (0x605A decides how it stops:
+watchdog, travel       the simulated drive brakes at its max torque 0x6072 against the motion
+limit                  it senses until standstill, then switch on disabled), and in every RPDO
+                       until enabled again; while it shows quick stop active the applied
+                       force reported is its torque actual 0x6077
 ``close()``            [cleanup] 0x0007, NMT pre-operational, disconnect
 each tick              ``write_command``: RPDO1 (controlword, target code), then the SYNC;
                        ``read``: the TPDO1 answering it (lockstep: waited for; realtime: the
@@ -35,6 +38,7 @@ loaded machine) is not silence: the wait goes on, at most ``open_timeout_s`` per
 """
 
 import logging
+import math
 import queue
 import time
 from typing import Dict, Optional, Tuple
@@ -47,6 +51,7 @@ from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
 from friction_drive_axis.hardware.backend import AxisBackend
+from friction_drive_axis.hardware.braking import DeviceQuickStop, QuickStop
 from friction_drive_axis.hardware.can.layout import frame_bits_worst_case
 from friction_drive_axis.hardware.cia402.drive_link import (DriveLink, interpolation_period,
                                                             NMT_OPERATIONAL)
@@ -133,6 +138,7 @@ class CanopenBackend(AxisBackend):
         self._resumed_s = 0.0
         self.drive_error_code = 0
         self.last_emcy = ''
+        self._quick_stopping = False        # the last statusword showed quick stop active
 
     # -- lifecycle: open = configure, enable = activate ----------------------------------------
     def _open(self) -> None:
@@ -249,11 +255,18 @@ class CanopenBackend(AxisBackend):
             self._await_answers()
         else:
             self._take_latest()
-        counts, sw, _ = self._sample
+        counts, sw, torque = self._sample
         self._check_emcy()   # one that came before this TPDO names the fault first
         self._check_statusword(sw)
-        on = state_of(sw) is State.OPERATION_ENABLED
-        applied = self.dac.force_n(self._code) if on else 0.0
+        state = state_of(sw)
+        if state is State.OPERATION_ENABLED:
+            applied = self.dac.force_n(self._code)
+        elif state is State.QUICK_STOP_ACTIVE:   # the drive brakes on its own: what it reports
+            cfg = self.config
+            applied = (per_mille_force_n(torque, cfg.rated_torque_mnm, cfg.roller_radius_m)
+                       if cfg.map_torque_actual else math.nan)
+        else:
+            applied = 0.0
         return counts, self._tick, applied, counts * self._counts_m
 
     def _sample_by_sdo(self) -> Sample:
@@ -364,8 +377,22 @@ class CanopenBackend(AxisBackend):
         elif self._seen_operational and state is not None and state != NMT_OPERATIONAL:
             self.trip(f'drive NMT state {canopen.nmt.NMT_STATES.get(state, state)}')
 
+    def quick_stop(self) -> QuickStop:
+        """
+        Return the drive's own quick stop (the fault latched at once).
+
+        The trip's quick stop command 0x0002 makes the drive stop the motor it senses as its
+        quick stop option code 0x605A says.
+        """
+        return DeviceQuickStop()
+
     def _check_statusword(self, sw: int) -> None:
         state = state_of(sw)
+        stopping = state is State.QUICK_STOP_ACTIVE
+        if stopping != self._quick_stopping:     # the drive reports its quick stop
+            self._quick_stopping = stopping
+            self.counters['canopen_quick_stop_active' if stopping
+                          else 'canopen_quick_stops_ended'] += 1
         if state in FAULT_STATES and self.fault is None:
             try:
                 self.drive_error_code = self.link.read(0x603F)

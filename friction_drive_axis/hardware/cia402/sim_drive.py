@@ -14,7 +14,9 @@ callbacks run in that network's notifier thread) and behaves as a CST drive does
   received since the last SYNC, advance the plant one period (torque in operation enabled only),
   then send every synchronous TPDO with the values after that period: the answer to this SYNC;
 * a fault sends the EMCY (error code and error register), sets 0x603F / 0x1001 and the fault
-  state; a fault reset sends the EMCY "error reset".
+  state; a fault reset sends the EMCY "error reset";
+* in quick stop active it brakes at its max torque 0x6072 on the motion its position feedback
+  senses until standstill, then disables as 0x605A says (:mod:`.sim_quick_stop`).
 
 Target codes become plant DAC codes through the drive's own units: 0x6071 per mille of 0x6076
 through the plant's roller radius, the manufacturer object 0x2000 in ``fine_unit_a`` per code;
@@ -33,6 +35,7 @@ from canopen.sdo import SdoAbortedError
 
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.hardware.cia402 import pdo_layout
+from friction_drive_axis.hardware.cia402.sim_quick_stop import SimulatedQuickStop
 from friction_drive_axis.hardware.cia402.state_machine import DeviceStateMachine, MODE_CST, State
 from friction_drive_axis.hardware.fault_injection import (FaultMenu, InjectableFault, integer,
                                                           no_value)
@@ -94,6 +97,10 @@ class SimulatedDrive402:
         self._aborts: Dict[Tuple[int, int], int] = {}
         self._sync_rx: List[Tuple[object, struct.Struct, List[int]]] = []
         self._sync_tx: List[Tuple[int, struct.Struct, List[int]]] = []
+        self._counts_before = 0     # position actual at the last SYNC
+        #: the braking in quick stop active (:mod:`.sim_quick_stop`)
+        self.quick_stop = SimulatedQuickStop(self.sm, plant.encoder.resolution_m, plant.dt_s,
+                                             self.counters)
         #: SYNCs the drive's thread has finished (the master's grace for a starved thread)
         self.syncs_done = 0
         self.tpdos_sent = 0
@@ -336,9 +343,14 @@ class SimulatedDrive402:
                 if m.is_received:   # received since the last SYNC: applied at this one
                     m.is_received = False
                     self._apply_rpdo(m.data, layout, indices)
+            counts = self.plant.output_counts()
             if self.sm.state is State.QUICK_STOP_ACTIVE:
-                self.sm.quick_stop_done()       # zero torque for a period stops the axis
-            self._code = self._dac_code(self._target) if self.sm.torque_enabled else 0
+                self._code = self.quick_stop.code(counts - self._counts_before,
+                                                  self._brake_code())
+            else:
+                self.quick_stop.end()
+                self._code = self._dac_code(self._target) if self.sm.torque_enabled else 0
+            self._counts_before = counts
             self.plant.apply_code(self._code)
             if self._silent:
                 self._silent -= 1
@@ -348,6 +360,13 @@ class SimulatedDrive402:
                 values = [self._value(index) for index in indices]
                 self.network.send_message(cob_id, layout.pack(*values))
                 self.tpdos_sent += 1
+
+    def _brake_code(self) -> int:
+        """Return the DAC code of the max torque 0x6072 (per mille of 0x6076), positive."""
+        torque_nm = self._stored(0x6072) * 1e-3 * self._stored(0x6076) * 1e-3
+        dac = self.plant.dac
+        return min(dac.code_max, -dac.code_min,
+                   _round(torque_nm / self.roller_radius_m / dac.lsb_n))
 
     def _apply_rpdo(self, data: bytes, layout: struct.Struct, indices: List[int]) -> None:
         if len(data) < layout.size:

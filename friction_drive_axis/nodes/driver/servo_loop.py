@@ -25,10 +25,11 @@ Clock modes:
   after a re-enable.
 
 Leaving the travel limits (``position_min_m`` .. ``position_max_m``, machine coordinates: the
-encoder reading plus the ``~/set_zero`` offset) while enabled starts a quick stop
-(:mod:`.braking`): the available force against the motion, commands ignored, until the
-carriage stands; then the ``travel limit`` fault is latched (output zero). A lockstep loop
-free-runs meanwhile (the driver commands, nobody is waited for).
+encoder reading plus the ``~/set_zero`` offset) while enabled starts the backend's quick stop
+(:mod:`~friction_drive_axis.hardware.braking`): generically the available force against the
+motion, commands ignored, until the carriage stands, then the ``travel limit`` fault is latched
+(output zero); a CiA 402 drive latches the fault at once and stops on its own quick stop. A
+lockstep loop free-runs meanwhile (the driver commands, nobody is waited for).
 
 The watchdog runs on wall time in both modes and arms at every enable: the first command must
 come within :data:`FIRST_COMMAND_S` (or the timeout, if longer), so a controller that never
@@ -50,7 +51,6 @@ from typing import Callable, Optional
 from friction_drive_axis.core.control.playout import CommandPlayout
 from friction_drive_axis.errors import BackendError, BackendStateError
 from friction_drive_axis.hardware.backend import AxisBackend, Feedback
-from friction_drive_axis.nodes.driver.braking import BrakingStop
 from friction_drive_axis.nodes.driver.commander import carries, new_token
 from friction_drive_axis.nodes.driver.loop_timing import CommandLatency, LoopTiming
 
@@ -110,8 +110,9 @@ class ServoLoop:
         self._travel_min_m = backend.shared.position_min_m
         #: the enable token (:mod:`.commander`): new at each enable, 0 while disabled
         self.token = 0
-        #: the quick stop at a travel limit (:mod:`.braking`)
-        self.brake = BrakingStop(backend.shared.mass_eq_kg, self.period_s)
+        #: the quick stop at a travel limit: the backend's (:mod:`~friction_drive_axis.
+        #: hardware.braking`)
+        self.brake = backend.quick_stop()
         self._travel_max_m = backend.shared.position_max_m
 
     # -- start-up and the tick -----------------------------------------------------------------
