@@ -2,6 +2,7 @@
 
 import itertools
 import os
+import time
 from typing import Any, Dict, List
 
 from friction_drive_axis.core.config.axis import AxisConfig
@@ -60,3 +61,23 @@ def closed_loop(backend: AxisBackend, config: AxisConfig, plan: StepPlan) -> Dic
         out['command_n'].append(u)
         out['applied_n'].append(backend.write_command(u, 0.0))
     return out
+
+
+def cut_by_an_estop(backend, after: int = 3):
+    """
+    Install a backend wait hook that estops at its ``after``-th call; return the calls (times).
+
+    The hook is what the driver node installs (``~/estop`` served between the slices of a
+    blocking wait); here it stands in for an estop that arrives during the wait.
+    """
+    calls = []
+
+    def hook() -> bool:
+        calls.append(time.monotonic())
+        if len(calls) == after:
+            backend.estop()
+            return True
+        return False
+    backend.wait_hook = hook
+    return calls
+

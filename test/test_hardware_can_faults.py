@@ -4,11 +4,11 @@ import time
 
 import can
 from can_fault_bus import FaultInjectingBus
-from can_helpers import can_driver
+from can_helpers import can_driver, cut_by_an_estop
 from friction_drive_axis.core.config.schema import from_flat
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
-from friction_drive_axis.errors import BackendError, BackendTimeoutError
+from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
 from friction_drive_axis.hardware.can.backend import CanBackend
 import pytest
 
@@ -315,3 +315,19 @@ def test_the_modules_menu_refuses_what_it_cannot_do(rig):
                       ('drop_feedback 0', 'an integer in'), ('cmd_timeout 3', 'takes no value')):
         with pytest.raises(ValueError, match=why):
             rig.backend.check_fault(*text.partition(' ')[::2])
+
+
+def test_a_lockstep_wait_is_cut_by_an_estop_served_between_its_slices(rig):
+    rig.step()
+    calls = cut_by_an_estop(rig.backend)
+    rig.device.silence(100)     # the sample this read waits for never comes
+    rig.write()
+    with pytest.raises(BackendStateError, match=r'wait ended: fault latched \(estop\)'):
+        rig.backend.read()
+    # three slices of the 50 ms wait, not the whole timeout: no feedback timeout counted
+    assert len(calls) == 3 and rig.backend.fault == 'estop'
+    assert rig.counter('waits_cut') == 1 and rig.counter('can_feedback_timeouts') == 0
+    deadline = time.monotonic() + 2.0   # the module's thread takes the stop frame
+    while rig.device.held_command[1] and time.monotonic() < deadline:
+        time.sleep(0.001)
+    assert rig.device.held_command == (0, False)

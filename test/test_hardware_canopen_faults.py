@@ -7,11 +7,13 @@ output is zero afterwards, and nothing raises but the documented BackendError / 
 
 import time
 
+from can_helpers import cut_by_an_estop
 from canopen_helpers import canopen_driver
 from friction_drive_axis.core.config.driver import DriverConfig
 from friction_drive_axis.core.config.schema import from_flat
 from friction_drive_axis.core.config.shared import SharedConfig
-from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
+from friction_drive_axis.errors import (BackendError, BackendStateError, BackendTimeoutError,
+                                        ConfigurationError)
 from friction_drive_axis.hardware.cia402.backend import CanopenBackend
 from friction_drive_axis.hardware.sim_backend import SimBackend
 import pytest
@@ -202,3 +204,15 @@ def test_fault_injection_is_validated_and_refused_without_a_simulated_device():
     external = _backend(simulated_drive=False)
     with pytest.raises(ConfigurationError, match='canopen backend has no simulated device'):
         external.check_fault('emcy', '0x2310')
+
+
+def test_a_lockstep_wait_for_the_tpdo_is_cut_by_an_estop_served_between_its_slices(running):
+    calls = cut_by_an_estop(running)
+    running.inject_fault('lost_sync', '100')
+    with pytest.raises(BackendStateError, match=r'wait ended: fault latched \(estop\)'):
+        _tick(running)
+    assert len(calls) == 3 and running.fault == 'estop'
+    d = running.diagnostics()
+    assert d['waits_cut'] == '1' and d.get('canopen_feedback_timeouts', '0') == '0'
+    running.inject_fault('')
+    assert running.drive.sm.state.value in ('quick stop active', 'switch on disabled')

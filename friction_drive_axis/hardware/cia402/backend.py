@@ -50,7 +50,7 @@ from friction_drive_axis.core.config.driver import DriverConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
-from friction_drive_axis.hardware.backend import AxisBackend
+from friction_drive_axis.hardware.backend import AxisBackend, WAIT_SLICE_S
 from friction_drive_axis.hardware.braking import DeviceQuickStop, QuickStop
 from friction_drive_axis.hardware.can.layout import frame_bits_worst_case
 from friction_drive_axis.hardware.cia402.drive_link import (DriveLink, interpolation_period,
@@ -285,7 +285,7 @@ class CanopenBackend(AxisBackend):
         grace = cfg.open_timeout_s
         while self._pending:
             try:
-                data = self.link.rx.get(timeout=cfg.feedback_timeout_s)
+                data = self._get_sliced(cfg.feedback_timeout_s)
             except queue.Empty:
                 if not self.link.rx.empty():
                     continue    # it came as the wait timed out (this thread woke late)
@@ -298,6 +298,23 @@ class CanopenBackend(AxisBackend):
             self._pending -= 1
             self._sample = self._decode(data)
         self._timeouts = 0
+
+    def _get_sliced(self, timeout_s: float) -> bytes:
+        """
+        Take the next TPDO within ``timeout_s``, serving the driver between slices.
+
+        :raises queue.Empty: none came.
+        :raises BackendStateError: the driver latched a fault meanwhile (an estop).
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            try:
+                return self.link.rx.get(timeout=max(0.0, min(left, WAIT_SLICE_S)))
+            except queue.Empty:
+                if left <= WAIT_SLICE_S:
+                    raise
+            self.serve_wait()
 
     def _drive_late(self) -> bool:
         """Tell whether the in-process simulated drive has not yet handled what was sent."""
