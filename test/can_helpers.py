@@ -80,4 +80,3 @@ def cut_by_an_estop(backend, after: int = 3):
         return False
     backend.wait_hook = hook
     return calls
-

@@ -123,7 +123,7 @@ def test_heartbeat_loss_trips(running):
 
 def test_an_nmt_state_change_of_the_drive_trips(running):
     deadline = time.monotonic() + 2.0
-    while not running._seen_operational and time.monotonic() < deadline:
+    while not running.supervisor.seen_operational and time.monotonic() < deadline:
         time.sleep(0.02)
         _tick(running)
     running.drive.node.nmt.state = 'PRE-OPERATIONAL'   # the drive left operational by itself

@@ -53,14 +53,14 @@ from friction_drive_axis.errors import BackendError, BackendTimeoutError, Config
 from friction_drive_axis.hardware.backend import AxisBackend, WAIT_SLICE_S
 from friction_drive_axis.hardware.braking import DeviceQuickStop, QuickStop
 from friction_drive_axis.hardware.can.layout import frame_bits_worst_case
-from friction_drive_axis.hardware.cia402.drive_link import (DriveLink, interpolation_period,
-                                                            NMT_OPERATIONAL)
+from friction_drive_axis.hardware.cia402.drive_link import DriveLink, interpolation_period
 from friction_drive_axis.hardware.cia402.scaling import (force_resolution, per_mille_force_n,
                                                          TargetScaling)
 from friction_drive_axis.hardware.cia402.sim_drive import SimulatedDrive402
 from friction_drive_axis.hardware.cia402.state_machine import (CW_DISABLE_OPERATION,
                                                                CW_ENABLE_OPERATION, CW_QUICK_STOP,
-                                                               FAULT_STATES, State, state_of)
+                                                               State, state_of)
+from friction_drive_axis.hardware.cia402.supervision import DriveSupervisor
 from friction_drive_axis.hardware.fault_injection import FaultMenu
 from friction_drive_axis.share import config_path
 
@@ -133,12 +133,9 @@ class CanopenBackend(AxisBackend):
         self._code = 0                      # target code of the last RPDO
         self._cw = CW_DISABLE_OPERATION     # controlword of the RPDOs while not enabled
         self._sample: Optional[Sample] = None
-        self._seen_operational = False
-        self._last_check_s = time.monotonic()
-        self._resumed_s = 0.0
-        self.drive_error_code = 0
-        self.last_emcy = ''
-        self._quick_stopping = False        # the last statusword showed quick stop active
+        #: what the drive reports on its own (EMCY, heartbeat, statusword), checked each read
+        self.supervisor = DriveSupervisor(self.link, cfg, self.counters, self.trip,
+                                          lambda: self.fault, lambda: self.enabled)
 
     # -- lifecycle: open = configure, enable = activate ----------------------------------------
     def _open(self) -> None:
@@ -154,8 +151,8 @@ class CanopenBackend(AxisBackend):
         self._syncs_sent = self.drive.syncs_done if self.drive is not None else 0
         self._answers_base = link.answers
         self._tpdos_base = self.drive.tpdos_sent if self.drive is not None else 0
-        self._seen_operational = False
-        self._last_check_s = self._last_fresh_s = time.monotonic()
+        self.supervisor.reopen()
+        self._last_fresh_s = time.monotonic()
         try:
             link.configure(self.shared.dt_s, self.lockstep)
             link.walk(State.SWITCHED_ON, 0)
@@ -248,7 +245,7 @@ class CanopenBackend(AxisBackend):
         return self.dac.force_n(code)
 
     def _read(self):
-        self._check_async()
+        self.supervisor.check_async()
         if self._sample is None and not self._pending:
             self._sample = self._sample_by_sdo()
         elif self.lockstep:
@@ -256,8 +253,8 @@ class CanopenBackend(AxisBackend):
         else:
             self._take_latest()
         counts, sw, torque = self._sample
-        self._check_emcy()   # one that came before this TPDO names the fault first
-        self._check_statusword(sw)
+        self.supervisor.check_emcy()   # one that came before this TPDO names the fault first
+        self.supervisor.check_statusword(sw)
         state = state_of(sw)
         if state is State.OPERATION_ENABLED:
             applied = self.dac.force_n(self._code)
@@ -363,37 +360,6 @@ class CanopenBackend(AxisBackend):
             self.trip('drive not answering SYNC')
         raise BackendTimeoutError(f'CANopen feedback stale: {why}')
 
-    # -- asynchronous news: EMCY, heartbeat, statusword ----------------------------------------
-    def _check_emcy(self) -> None:
-        """Trip on every EMCY received (frames arrive in order: before the TPDO after it)."""
-        link = self.link
-        while link.emcy:
-            entry = link.emcy.popleft()
-            if entry.code & 0xFF00:     # 0x00xx: error reset / no error
-                self.drive_error_code = entry.code
-                self.last_emcy = str(entry)
-                self.counters['canopen_emcy'] += 1
-                self.trip(f'drive EMCY 0x{entry.code:04X} ({entry.get_desc() or "?"})')
-
-    def _check_async(self) -> None:
-        link, cfg = self.link, self.config
-        self._check_emcy()
-        now = time.monotonic()
-        if now - self._last_check_s > 0.5 * cfg.heartbeat_timeout_s:
-            self._resumed_s = now   # this thread was stalled: the heartbeat gets its time again
-        self._last_check_s = now
-        t, state = link.heartbeat
-        age = now - max(t, self._resumed_s)
-        if state == NMT_OPERATIONAL:
-            self._seen_operational = True
-        if self.fault is not None:
-            return
-        if age > cfg.heartbeat_timeout_s:
-            self.counters['canopen_heartbeat_timeouts'] += 1
-            self.trip(f'drive heartbeat lost ({(now - t) * 1e3:.0f} ms)')
-        elif self._seen_operational and state is not None and state != NMT_OPERATIONAL:
-            self.trip(f'drive NMT state {canopen.nmt.NMT_STATES.get(state, state)}')
-
     def quick_stop(self) -> QuickStop:
         """
         Return the drive's own quick stop (the fault latched at once).
@@ -402,22 +368,6 @@ class CanopenBackend(AxisBackend):
         quick stop option code 0x605A says.
         """
         return DeviceQuickStop()
-
-    def _check_statusword(self, sw: int) -> None:
-        state = state_of(sw)
-        stopping = state is State.QUICK_STOP_ACTIVE
-        if stopping != self._quick_stopping:     # the drive reports its quick stop
-            self._quick_stopping = stopping
-            self.counters['canopen_quick_stop_active' if stopping
-                          else 'canopen_quick_stops_ended'] += 1
-        if state in FAULT_STATES and self.fault is None:
-            try:
-                self.drive_error_code = self.link.read(0x603F)
-            except BackendError:
-                self.counters['canopen_sdo_errors'] += 1
-            self.trip(f'drive fault 0x{self.drive_error_code:04X} (statusword 0x{sw:04X})')
-        elif self.enabled and state is not State.OPERATION_ENABLED:
-            self.trip(f'drive left operation enabled (statusword 0x{sw:04X})')
 
     # -- diagnostics ---------------------------------------------------------------------------
     def _diagnostics(self) -> Dict[str, str]:
@@ -436,8 +386,8 @@ class CanopenBackend(AxisBackend):
                'canopen_state': state.value if state else '',
                'canopen_torque_actual_n': repr(per_mille_force_n(
                    s[2], cfg.rated_torque_mnm, cfg.roller_radius_m)) if s else '',
-               'canopen_error_code': f'0x{self.drive_error_code:04X}',
-               'canopen_last_emcy': self.last_emcy,
+               'canopen_error_code': f'0x{self.supervisor.drive_error_code:04X}',
+               'canopen_last_emcy': self.supervisor.last_emcy,
                'canopen_nmt': canopen.nmt.NMT_STATES.get(nmt, '') if nmt is not None else '',
                'canopen_not_written': ' '.join(self.link.skipped)}
         if self.drive is not None:
