@@ -93,10 +93,13 @@ def test_estop_during_a_lockstep_feedback_wait_acts_within_the_feedback_timeout(
         since = time.monotonic()
         rig.inject('drop_feedback 1000000')
         rig.diagnostics.wait(DRIVER, lambda v: _timeouts(v) > before, 30.0, since)
+        # that status went out between two waits: call in the middle of the next one
+        nh.spin_for(rig.client, 0.3 * timeout_s)
+        since = time.monotonic()
         wall_s, reply = _estop(rig)
         assert reply.success, reply.message
         waiting.append(wall_s)
-        status = rig.diagnostics.wait(DRIVER, lambda v: v['fault'] != '', 10.0)
+        status = rig.diagnostics.wait(DRIVER, lambda v: v['fault'] != '', 10.0, since)
         assert status['fault'] == 'estop'          # the estop acted, not the stale trip
         # ... inside the wait for tick k's feedback (served between its slices: the wait was
         # cut), so before sim time reached tick k + 1: the stop frame replaced tick k's command
