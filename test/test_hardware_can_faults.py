@@ -4,11 +4,11 @@ import time
 
 import can
 from can_fault_bus import FaultInjectingBus
-from can_helpers import can_driver
+from can_helpers import can_driver, cut_by_an_estop
 from friction_drive_axis.core.config.schema import from_flat
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
-from friction_drive_axis.errors import BackendError, BackendTimeoutError
+from friction_drive_axis.errors import BackendError, BackendStateError, BackendTimeoutError
 from friction_drive_axis.hardware.can.backend import CanBackend
 import pytest
 
@@ -259,7 +259,7 @@ def test_module_fault_bit_trips_and_is_counted_once(rig):
     assert_output_zeroed(rig)
 
 
-def test_a_corrupt_command_is_rejected_by_the_module_and_reported(rig):
+def test_a_corrupt_command_is_rejected_by_the_module_reported_and_trips(rig):
     rig.step()
     intruder = can.Bus(interface='virtual', channel=rig.backend.can_config.channel,
                        ignore_config=True)
@@ -275,5 +275,59 @@ def test_a_corrupt_command_is_rejected_by_the_module_and_reported(rig):
     assert rig.device.counters['rejected_checksum'] == 1
     rig.step()      # the corrupt command was not applied: still equal to the reference
     assert rig.counter('can_status_fb_cmd_error') == 1
-    assert rig.backend.fault is None
+    # the module rejected a command: FB_CMD_ERROR is a fault (a command was lost)
+    assert rig.backend.fault == 'module fault: FB_CMD_ERROR'
+    assert_output_zeroed(rig)
+
+
+@pytest.mark.parametrize('fault, reason', [
+    ('cmd_timeout', 'module fault: FB_CMD_TIMEOUT'),
+    ('bad_checksum 2', 'module fault: FB_CMD_ERROR'),
+    ('fault_bit', 'module fault: FB_FAULT'),
+    ('fault_bit FB_ENCODER_ERROR', 'module fault: FB_ENCODER_ERROR'),
+    ('bus_off', 'CAN bus-off'),
+    ('drop_feedback 50', 'stale feedback'),
+])
+def test_each_fault_of_the_modules_menu_trips_with_its_reason(rig, fault, reason):
     rig.step()
+    rig.backend.inject_fault(*fault.partition(' ')[::2])
+    for _ in range(2 * STALE + 2):
+        try:
+            rig.write()
+            rig.backend.read()
+        except BackendError:
+            pass
+        if rig.backend.fault is not None:
+            break
+    assert rig.backend.fault == reason
+    rig.backend.inject_fault('')    # healed: the axis' fault stays latched
+    assert_output_zeroed(rig)
+    rig.backend.reset_fault()
+    rig.backend.enable()
+    rig.backend.write_command(0.0, 0.0)
+    assert rig.backend.read() is not None and rig.backend.enabled
+
+
+def test_the_modules_menu_refuses_what_it_cannot_do(rig):
+    menu = rig.backend.fault_menu()
+    assert 'drop_feedback N' in menu.describe() and 'bus_off' in menu.describe()
+    for text, why in (('fault_bit FB_CMD_ERROR', 'one of the DBC fault bits'),
+                      ('drop_feedback 0', 'an integer in'), ('cmd_timeout 3', 'takes no value')):
+        with pytest.raises(ValueError, match=why):
+            rig.backend.check_fault(*text.partition(' ')[::2])
+
+
+def test_a_lockstep_wait_is_cut_by_an_estop_served_between_its_slices(rig):
+    rig.step()
+    calls = cut_by_an_estop(rig.backend)
+    rig.device.silence(100)     # the sample this read waits for never comes
+    rig.write()
+    with pytest.raises(BackendStateError, match=r'wait ended: fault latched \(estop\)'):
+        rig.backend.read()
+    # three slices of the 50 ms wait, not the whole timeout: no feedback timeout counted
+    assert len(calls) == 3 and rig.backend.fault == 'estop'
+    assert rig.counter('waits_cut') == 1 and rig.counter('can_feedback_timeouts') == 0
+    deadline = time.monotonic() + 2.0   # the module's thread takes the stop frame
+    while rig.device.held_command[1] and time.monotonic() < deadline:
+        time.sleep(0.001)
+    assert rig.device.held_command == (0, False)

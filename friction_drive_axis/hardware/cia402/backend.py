@@ -11,8 +11,11 @@ lifecycle driver will use is in brackets):
                        0x0006, 0x0007, 0x000F), confirmed by the statusword
 ``disable()``          [deactivate] disable operation 0x0007 (switched on: no torque)
 ``reset_fault()``      fault reset edge 0x0080, then 0x0006, 0x0007: switched on again
-``trip()``, estop,     the drive's quick stop 0x0002 at once (0x605A decides how it stops),
-watchdog, travel       and in every RPDO until enabled again
+``trip()``, estop,     the drive's quick stop 0x0002 at once (0x605A decides how it stops:
+watchdog, travel       the simulated drive brakes at its max torque 0x6072 against the motion
+limit                  it senses until standstill, then switch on disabled), and in every RPDO
+                       until enabled again; while it shows quick stop active the applied
+                       force reported is its torque actual 0x6077
 ``close()``            [cleanup] 0x0007, NMT pre-operational, disconnect
 each tick              ``write_command``: RPDO1 (controlword, target code), then the SYNC;
                        ``read``: the TPDO1 answering it (lockstep: waited for; realtime: the
@@ -35,6 +38,7 @@ loaded machine) is not silence: the wait goes on, at most ``open_timeout_s`` per
 """
 
 import logging
+import math
 import queue
 import time
 from typing import Dict, Optional, Tuple
@@ -46,16 +50,17 @@ from friction_drive_axis.core.config.driver import DriverConfig
 from friction_drive_axis.core.config.shared import SharedConfig
 from friction_drive_axis.core.plant.model import FrictionDrivePlant
 from friction_drive_axis.errors import BackendError, BackendTimeoutError, ConfigurationError
-from friction_drive_axis.hardware.backend import AxisBackend
+from friction_drive_axis.hardware.backend import AxisBackend, WAIT_SLICE_S
+from friction_drive_axis.hardware.braking import DeviceQuickStop, QuickStop
 from friction_drive_axis.hardware.can.layout import frame_bits_worst_case
-from friction_drive_axis.hardware.cia402.drive_link import (DriveLink, interpolation_period,
-                                                            NMT_OPERATIONAL)
+from friction_drive_axis.hardware.cia402.drive_link import DriveLink, interpolation_period
 from friction_drive_axis.hardware.cia402.scaling import (force_resolution, per_mille_force_n,
                                                          TargetScaling)
 from friction_drive_axis.hardware.cia402.sim_drive import SimulatedDrive402
 from friction_drive_axis.hardware.cia402.state_machine import (CW_DISABLE_OPERATION,
                                                                CW_ENABLE_OPERATION, CW_QUICK_STOP,
-                                                               FAULT_STATES, State, state_of)
+                                                               State, state_of)
+from friction_drive_axis.hardware.cia402.supervision import DriveSupervisor
 from friction_drive_axis.hardware.fault_injection import FaultMenu
 from friction_drive_axis.share import config_path
 
@@ -128,11 +133,9 @@ class CanopenBackend(AxisBackend):
         self._code = 0                      # target code of the last RPDO
         self._cw = CW_DISABLE_OPERATION     # controlword of the RPDOs while not enabled
         self._sample: Optional[Sample] = None
-        self._seen_operational = False
-        self._last_check_s = time.monotonic()
-        self._resumed_s = 0.0
-        self.drive_error_code = 0
-        self.last_emcy = ''
+        #: what the drive reports on its own (EMCY, heartbeat, statusword), checked each read
+        self.supervisor = DriveSupervisor(self.link, cfg, self.counters, self.trip,
+                                          lambda: self.fault, lambda: self.enabled)
 
     # -- lifecycle: open = configure, enable = activate ----------------------------------------
     def _open(self) -> None:
@@ -148,8 +151,8 @@ class CanopenBackend(AxisBackend):
         self._syncs_sent = self.drive.syncs_done if self.drive is not None else 0
         self._answers_base = link.answers
         self._tpdos_base = self.drive.tpdos_sent if self.drive is not None else 0
-        self._seen_operational = False
-        self._last_check_s = self._last_fresh_s = time.monotonic()
+        self.supervisor.reopen()
+        self._last_fresh_s = time.monotonic()
         try:
             link.configure(self.shared.dt_s, self.lockstep)
             link.walk(State.SWITCHED_ON, 0)
@@ -242,18 +245,25 @@ class CanopenBackend(AxisBackend):
         return self.dac.force_n(code)
 
     def _read(self):
-        self._check_async()
+        self.supervisor.check_async()
         if self._sample is None and not self._pending:
             self._sample = self._sample_by_sdo()
         elif self.lockstep:
             self._await_answers()
         else:
             self._take_latest()
-        counts, sw, _ = self._sample
-        self._check_emcy()   # one that came before this TPDO names the fault first
-        self._check_statusword(sw)
-        on = state_of(sw) is State.OPERATION_ENABLED
-        applied = self.dac.force_n(self._code) if on else 0.0
+        counts, sw, torque = self._sample
+        self.supervisor.check_emcy()   # one that came before this TPDO names the fault first
+        self.supervisor.check_statusword(sw)
+        state = state_of(sw)
+        if state is State.OPERATION_ENABLED:
+            applied = self.dac.force_n(self._code)
+        elif state is State.QUICK_STOP_ACTIVE:   # the drive brakes on its own: what it reports
+            cfg = self.config
+            applied = (per_mille_force_n(torque, cfg.rated_torque_mnm, cfg.roller_radius_m)
+                       if cfg.map_torque_actual else math.nan)
+        else:
+            applied = 0.0
         return counts, self._tick, applied, counts * self._counts_m
 
     def _sample_by_sdo(self) -> Sample:
@@ -272,7 +282,7 @@ class CanopenBackend(AxisBackend):
         grace = cfg.open_timeout_s
         while self._pending:
             try:
-                data = self.link.rx.get(timeout=cfg.feedback_timeout_s)
+                data = self._get_sliced(cfg.feedback_timeout_s)
             except queue.Empty:
                 if not self.link.rx.empty():
                     continue    # it came as the wait timed out (this thread woke late)
@@ -285,6 +295,23 @@ class CanopenBackend(AxisBackend):
             self._pending -= 1
             self._sample = self._decode(data)
         self._timeouts = 0
+
+    def _get_sliced(self, timeout_s: float) -> bytes:
+        """
+        Take the next TPDO within ``timeout_s``, serving the driver between slices.
+
+        :raises queue.Empty: none came.
+        :raises BackendStateError: the driver latched a fault meanwhile (an estop).
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            try:
+                return self.link.rx.get(timeout=max(0.0, min(left, WAIT_SLICE_S)))
+            except queue.Empty:
+                if left <= WAIT_SLICE_S:
+                    raise
+            self.serve_wait()
 
     def _drive_late(self) -> bool:
         """Tell whether the in-process simulated drive has not yet handled what was sent."""
@@ -333,47 +360,14 @@ class CanopenBackend(AxisBackend):
             self.trip('drive not answering SYNC')
         raise BackendTimeoutError(f'CANopen feedback stale: {why}')
 
-    # -- asynchronous news: EMCY, heartbeat, statusword ----------------------------------------
-    def _check_emcy(self) -> None:
-        """Trip on every EMCY received (frames arrive in order: before the TPDO after it)."""
-        link = self.link
-        while link.emcy:
-            entry = link.emcy.popleft()
-            if entry.code & 0xFF00:     # 0x00xx: error reset / no error
-                self.drive_error_code = entry.code
-                self.last_emcy = str(entry)
-                self.counters['canopen_emcy'] += 1
-                self.trip(f'drive EMCY 0x{entry.code:04X} ({entry.get_desc() or "?"})')
+    def quick_stop(self) -> QuickStop:
+        """
+        Return the drive's own quick stop (the fault latched at once).
 
-    def _check_async(self) -> None:
-        link, cfg = self.link, self.config
-        self._check_emcy()
-        now = time.monotonic()
-        if now - self._last_check_s > 0.5 * cfg.heartbeat_timeout_s:
-            self._resumed_s = now   # this thread was stalled: the heartbeat gets its time again
-        self._last_check_s = now
-        t, state = link.heartbeat
-        age = now - max(t, self._resumed_s)
-        if state == NMT_OPERATIONAL:
-            self._seen_operational = True
-        if self.fault is not None:
-            return
-        if age > cfg.heartbeat_timeout_s:
-            self.counters['canopen_heartbeat_timeouts'] += 1
-            self.trip(f'drive heartbeat lost ({(now - t) * 1e3:.0f} ms)')
-        elif self._seen_operational and state is not None and state != NMT_OPERATIONAL:
-            self.trip(f'drive NMT state {canopen.nmt.NMT_STATES.get(state, state)}')
-
-    def _check_statusword(self, sw: int) -> None:
-        state = state_of(sw)
-        if state in FAULT_STATES and self.fault is None:
-            try:
-                self.drive_error_code = self.link.read(0x603F)
-            except BackendError:
-                self.counters['canopen_sdo_errors'] += 1
-            self.trip(f'drive fault 0x{self.drive_error_code:04X} (statusword 0x{sw:04X})')
-        elif self.enabled and state is not State.OPERATION_ENABLED:
-            self.trip(f'drive left operation enabled (statusword 0x{sw:04X})')
+        The trip's quick stop command 0x0002 makes the drive stop the motor it senses as its
+        quick stop option code 0x605A says.
+        """
+        return DeviceQuickStop()
 
     # -- diagnostics ---------------------------------------------------------------------------
     def _diagnostics(self) -> Dict[str, str]:
@@ -392,8 +386,8 @@ class CanopenBackend(AxisBackend):
                'canopen_state': state.value if state else '',
                'canopen_torque_actual_n': repr(per_mille_force_n(
                    s[2], cfg.rated_torque_mnm, cfg.roller_radius_m)) if s else '',
-               'canopen_error_code': f'0x{self.drive_error_code:04X}',
-               'canopen_last_emcy': self.last_emcy,
+               'canopen_error_code': f'0x{self.supervisor.drive_error_code:04X}',
+               'canopen_last_emcy': self.supervisor.last_emcy,
                'canopen_nmt': canopen.nmt.NMT_STATES.get(nmt, '') if nmt is not None else '',
                'canopen_not_written': ' '.join(self.link.skipped)}
         if self.drive is not None:
