@@ -31,22 +31,38 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
 NS = '/axis'
+#: the longest wait for a loop event in a node test [s]. A wait ends as soon as its condition
+#: holds; this long only because the test process itself (a Python reader of the 2 kHz states
+#: at normal priority) is starved on a loaded host and sees events tens of seconds late
+WAIT_S = 120.0
 
 
 #: tests run at normal priority (the shipped file asks for SCHED_FIFO in realtime): only a
-#: test of the scheduling options overrides these
+#: test of the scheduling options, or a realtime safety test (:func:`axis_config` with
+#: ``shipped_realtime``), keeps the shipped ones
 NORMAL_PRIORITY = {f'{section}.realtime.priority': 0
                    for section in ('driver', 'controller', 'container')}
 
 
-def axis_config(overrides: Mapping[str, Any]) -> AxisConfig:
+def axis_config(overrides: Mapping[str, Any], shipped_realtime: bool = False) -> AxisConfig:
     """
     Return config/axis_sim.yaml with dotted overrides (``{'driver.start_enabled': True}``).
 
     Every ``realtime.priority`` is 0 (normal scheduling) unless ``overrides`` sets it.
+
+    :param shipped_realtime: keep the shipped ``realtime.*`` (SCHED_FIFO servo processes), as a
+        user runs a realtime graph: a servo process at normal priority on a loaded host is
+        descheduled for 0.1-0.8 s at times, which a wall-clock watchdog rightly takes for a
+        loss of commands (issue 13 finding 9).
     """
     return with_overrides(load_params_file(config_path('axis_sim.yaml')),
-                          {**NORMAL_PRIORITY, **overrides})
+                          {**({} if shipped_realtime else NORMAL_PRIORITY), **overrides})
+
+
+def realtime_report(values: Mapping[str, str]) -> str:
+    """Return what a servo process's ``rt.*`` diagnostics say applies, in one line."""
+    keys = ('rt.priority', 'rt.process_priority', 'rt.refused')
+    return ', '.join(f'{k[3:]} {values[k]}' for k in keys if values.get(k))
 
 
 def write_config(config: AxisConfig, path: Path) -> Path:
@@ -97,21 +113,41 @@ class Recorder:
         return (np.array([p[0] for p in pairs], dtype=np.int64),
                 np.array([np.nan if p[1] is None else p[1] for p in pairs]))
 
-    def find(self, field: str, predicate: Callable[[float], bool], start: int = 0
-             ) -> Callable[[], Optional[int]]:
+    def tokens(self, start: int = 0, stop: Optional[int] = None) -> np.ndarray:
+        """
+        Return the driver's enable token of the joint_states samples ``start:stop``.
+
+        The token is the ``loop_status`` entry's position: new at each enable, 0 while the
+        driver is disabled (so 0 marks the states published with the output off).
+        """
+        decode = cdr.JointStateDecoder()
+        positions = [decode(data).position for _, data in self.raw[start:stop]]
+        return np.array([p[1] if len(p) > 1 else np.nan for p in positions])
+
+    def find(self, field: str, predicate: Callable[[float], bool], start: int = 0,
+             entry: int = 0) -> Callable[[], Optional[int]]:
         """
         Return a poll function giving the index of the first sample whose field matches.
 
-        The function scans new samples (from ``start``) for one whose ``field[0]`` satisfies
-        ``predicate`` and returns its index (None until one arrives). Incremental: each sample
-        is decoded once, so it can be polled from ``spin_until``.
+        The function scans new samples (from ``start``) for one whose ``field[entry]``
+        satisfies ``predicate`` and returns its index (None until one arrives). Incremental:
+        each sample is decoded once, so it can be polled from ``spin_until``. ``entry`` 1 is
+        the driver's ``loop_status`` (position: the enable token, 0 while disabled).
         """
         index = ('position', 'velocity', 'effort').index(field)
         state = {'next': start, 'found': None}
+        decode = cdr.JointStateDecoder()
+
+        def value_of(data: bytes) -> Optional[float]:
+            if entry == 0:
+                return cdr.decode_first(data, index)[1]
+            values = decode(data)[3 + index]
+            return values[entry] if len(values) > entry else None
 
         def scan() -> Optional[int]:
-            while state['found'] is None and state['next'] < len(self.raw):
-                value = cdr.decode_first(self.raw[state['next']][1], index)[1]
+            raw = self.raw
+            while state['found'] is None and state['next'] < len(raw):
+                value = value_of(raw[state['next']][1])
                 if value is not None and predicate(value):
                     state['found'] = state['next']
                 state['next'] += 1
@@ -350,13 +386,18 @@ class RunningLoop:
     driver: Any
 
 
-def start_loop(ros_graph, config: AxisConfig, name: str, timeout_s: float = 40.0
+def start_loop(ros_graph, config: AxisConfig, name: str, timeout_s: float = WAIT_S
                ) -> RunningLoop:
     """
     Write ``config`` as ``<name>.yaml``, start the controller then the driver in :data:`NS`.
 
     Returns once the driver's output is on and 2000 ``joint_states`` samples arrived (the
     controller's own discovery of them may still lag: wait on its diagnostics for that).
+
+    In realtime the driver starts once the controller is up (its first ``/diagnostics``): a
+    realtime driver runs its 2 kHz loop from its first second on, and with the shipped
+    ``realtime.*`` it runs at SCHED_FIFO, so on a loaded host a controller started beside it
+    can take over 40 s to import (seen beside two busy processes), which measures the host.
     """
     params = write_config(config, ros_graph.work_dir / f'{name}.yaml')
     client = ros_graph.client()
@@ -364,6 +405,12 @@ def start_loop(ros_graph, config: AxisConfig, name: str, timeout_s: float = 40.0
     enabled = subscribe_enabled(client)
     states = Recorder(client, JointState, f'{NS}/joint_states')
     controller = ros_graph.spawn('controller', params, namespace=NS)
+    if config.shared.clock_mode == 'realtime':
+        diagnostics.wait(f'{NS}/axis_controller', lambda values: True, timeout_s)
     driver = ros_graph.spawn('driver', params, namespace=NS)
-    assert client.spin_until(lambda: enabled and enabled[-1] and len(states) > 2000, timeout_s)
+    assert client.spin_until(lambda: enabled and enabled[-1] and len(states) > 2000,
+                             timeout_s), (
+        f'enabled {list(enabled)}, {len(states)} states; driver '
+        f'{diagnostics.latest(f"{NS}/axis_driver")}\n{ros_graph.output(driver)[-1500:]}\n'
+        f'{ros_graph.output(controller)[-1500:]}')
     return RunningLoop(params, client, diagnostics, enabled, states, controller, driver)

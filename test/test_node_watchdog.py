@@ -19,7 +19,13 @@ on: on a loaded host they measure the host, not the watchdog (issue 13 finding 9
   without the test's own lag, with the same tolerance; in realtime the stamp of the first
   zero-force state (the driver's system clock) is checked too;
 * the test's own view (``enabled: false`` arriving) includes its executor working through a
-  2 kHz backlog on a loaded host: only a loose bound (:data:`END_TO_END_SLACK_S`).
+  2 kHz backlog on a loaded host: printed only, and every wait is :data:`node_helpers.WAIT_S`.
+
+Realtime runs with the shipped ``realtime.*`` options (SCHED_FIFO servo processes), as a user
+runs a realtime graph: at normal priority beside busy processes the driver or the controller
+is at times not scheduled for 0.4-3 s, which the wall-clock watchdog rightly takes for a lost
+controller (a trip before the kill, or a trip seconds late), and a test of that measures the
+host (issue 13 finding 9).
 """
 
 import time
@@ -35,7 +41,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 #: than 0.1 s while other suites run, which would (correctly) trip the watchdog before the kill
 WATCHDOG_S = 0.4
 STALL_S = 1.0
-END_TO_END_SLACK_S = 5.0
 
 
 def _positions(recorder: nh.Recorder, start: int = 0, stop=None):
@@ -55,7 +60,8 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
                              # test is about the watchdog, so realtime runs the PID alone.
                              # (and the default pid+friction: issue 18, its realtime is open)
                              **{f'controller.{k}': v for k, v in CONTROLLER_MODES[
-                                 'pid+imc' if mode == 'lockstep' else 'pid'].items()}})
+                                 'pid+imc' if mode == 'lockstep' else 'pid'].items()}},
+                            shipped_realtime=True)
     period_s = config.shared.dt_s
     noise_m = config.shared.encoder.effective[0]
     loop = nh.start_loop(ros_graph, config, mode)
@@ -66,35 +72,44 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     # the controller too must be controlling (its own discovery of joint_states can lag this
     # client's by seconds): a set-point stamped before its first sample would be history
     diagnostics.wait(f'{nh.NS}/axis_controller', lambda v: v['driver_enabled'] == 'True'
-                     and int(v['samples']) > 1000, 30.0)
+                     and int(v['samples']) > 1000, nh.WAIT_S)
     # a step of +100 nm first: the restarted controller will be handed this set-point again
     # (transient-local history) and must not pull the axis back to it
     target = 1.1e-6
-    # (lockstep: this process reads the 2 kHz states with a lag of up to seconds on a loaded
-    # host, and a set-point stamped before the controller's last sample is refused)
-    lead_ns = 100_000_000 if mode == 'realtime' else 4_000_000_000
+    # (a set-point stamped before the controller's last sample is refused as in the past: on a
+    # loaded host this process's clock reading and publish reach the controller seconds late
+    # in realtime - 100 ms was refused -, and in lockstep it reads the 2 kHz states that late)
+    lead_ns = 2_000_000_000 if mode == 'realtime' else 4_000_000_000
     now_ns = (client.node.get_clock().now().nanoseconds if mode == 'realtime'
               else int(states.column('position', len(states) - 1)[0][-1]))
     controller_name = f'{nh.NS}/axis_controller'
+    if mode == 'realtime':  # what the OS granted (a refusal runs on at normal priority)
+        for name in (driver_name, controller_name):
+            values = diagnostics.wait(name, lambda v: 'rt.priority' in v, nh.WAIT_S)
+            print(f'realtime: {name}: {nh.realtime_report(values)}')
     n_step = len(states)
     setpoints = nh.publish_setpoints(client, f'{nh.NS}/setpoint', [(now_ns + lead_ns, target)])
-    diagnostics.wait(controller_name, lambda v: float(v['target_m']) == target, 20.0)
+    diagnostics.wait(controller_name, lambda v: float(v['target_m']) == target, nh.WAIT_S)
     arrived = states.find('position', lambda y: abs(y - target) < 5e-9, n_step)
     assert client.spin_until(lambda: arrived() is not None
-                             and len(states) > arrived() + 1000, 20.0)
+                             and len(states) > arrived() + 1000, nh.WAIT_S)
     before, _ = _positions(states, arrived() + 400, arrived() + 1000)  # settled at the target
     print(f'{mode}: settled {(np.mean(before) - target) * 1e9:.1f} nm from the target')
     if mode == 'lockstep':  # (realtime on a loaded host: a timing figure, reported only)
         assert abs(np.mean(before) - target) < 25e-9
 
+    # the loop ran on until the kill: a trip before it is a failure of this test's premise
+    # (on a loaded host: a servo process descheduled for longer than the watchdog timeout)
+    assert enabled[-1], ('the watchdog tripped before the kill: '
+                         f'{diagnostics.latest(driver_name)}')
     killed_at, killed_ns = time.monotonic(), time.time_ns()
     controller.kill()  # SIGKILL
     controller.wait()
     n_kill = len(states)
-    assert client.spin_until(lambda: enabled and not enabled[-1], 30.0), 'no trip'
+    assert client.spin_until(lambda: enabled and not enabled[-1], nh.WAIT_S), 'no trip'
     disabled_seen = enabled.times[-1]
     nh.spin_for(client, 0.3)
-    values = diagnostics.wait(driver_name, lambda v: v['backend.fault'] == 'watchdog', 15.0)
+    values = diagnostics.wait(driver_name, lambda v: v['backend.fault'] == 'watchdog', nh.WAIT_S)
     # the safety outcome is asserted (the trip, the zero output, no jump); the timing is
     # reported: on a loaded host it measures the host (issue 13 finding 9)
     overrun = float(values['watchdog_overrun_s'])
@@ -104,18 +119,28 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
           f'(overrun {overrun * 1e3:.1f} ms, one period {period_s * 1e3:g} ms, bound without '
           f'a stall {(WATCHDOG_S + period_s + STALL_S):.3f} s); enabled: false seen here '
           f'{disabled_seen - killed_at:.3f} s after it')
-    # a loaded test process receives the 2 kHz states late: wait for the zeroed ones (and some
-    # after them) instead of judging a backlog that still ends before the trip
-    zeroed = states.find('effort', lambda f: f == 0.0, n_kill)
-    assert client.spin_until(lambda: zeroed() is not None and len(states) > zeroed() + 200,
-                             END_TO_END_SLACK_S), 'the output never went to zero'
-    stamps, effort = states.column('effort', n_kill)
-    nonzero = np.nonzero(effort != 0.0)[0]
-    first_zero = nonzero[-1] + 1 if len(nonzero) else 0
-    assert first_zero < len(effort), 'the output never went to zero'
+    # a loaded test process receives the 2 kHz states late: wait for the first one published
+    # with the output off (its enable token is 0) and some after it, instead of judging a
+    # backlog that still ends before the trip. (Not "the first zero effort": at rest the
+    # controlled force often quantises to exactly 0.0 on the 16-bit DAC.)
+    off = states.find('position', lambda token: token == 0.0, n_kill, entry=1)
+    assert client.spin_until(lambda: off() is not None and len(states) > off() + 200,
+                             nh.WAIT_S), 'no state with the output off'
+    n_off = len(states)
+    stamps, effort = states.column('effort', n_kill, n_off)
+    tokens = states.tokens(n_kill, n_off)
+    first_off = off() - n_kill
+    # latched off, and exactly zero from the first period that started after the trip (the
+    # first state with the output off still reports the period written before it)
+    assert np.all(tokens[first_off:] == 0.0), 'the output came back on by itself'
+    assert np.all(effort[first_off + 1:] == 0.0), (
+        f'the output is not exactly zero after the trip: {effort[first_off:][:20]}')
+    print(f'{mode}: output off from state {first_off} after the kill on (its effort '
+          f'{effort[first_off]:g} N, the period before the trip), exactly zero for the '
+          f'{len(effort) - first_off - 1} states after it')
     if mode == 'realtime':  # stamps are the driver's clock (system time): when the zero came
-        print(f'realtime: first zero-force state stamped '
-              f'{(stamps[first_zero] - killed_ns) * 1e-9:.3f} s after the kill')
+        print(f'realtime: first output-off state stamped '
+              f'{(stamps[first_off] - killed_ns) * 1e-9:.3f} s after the kill')
     # latched: enabling is refused until the fault is reset
     reply = nh.set_bool(client, f'{driver_name}/enable', True)
     assert not reply.success and 'watchdog' in reply.message
@@ -132,22 +157,22 @@ def test_controller_sigkill_faults_the_axis_and_it_recovers_without_a_jump(ros_g
     reply = nh.trigger(client, f'{driver_name}/reset_fault')
     assert reply.success and 'watchdog' in reply.message
     restarted = ros_graph.spawn('controller', params, namespace=nh.NS)
-    diagnostics.wait(controller_name, lambda v: int(v['samples']) > 2000, 40.0,
+    diagnostics.wait(controller_name, lambda v: int(v['samples']) > 2000, nh.WAIT_S,
                      since=time.monotonic())
     n_reset = len(states)
     assert nh.set_bool(client, f'{driver_name}/enable', True).success
 
     controlling = states.find('effort', lambda f: f != 0.0, n_reset)
-    assert client.spin_until(lambda: controlling() is not None, 40.0), (
+    assert client.spin_until(lambda: controlling() is not None, nh.WAIT_S), (
         f'{diagnostics.latest(driver_name)}\n{diagnostics.latest(controller_name)}\n'
         f'{ros_graph.output(driver)[-1500:]}\n{ros_graph.output(restarted)[-1500:]}')
     first = controlling()
-    assert client.spin_until(lambda: len(states) > first + 1000, 20.0)
+    assert client.spin_until(lambda: len(states) > first + 1000, nh.WAIT_S)
     held, _ = _positions(states, first - 100, first)  # disabled, just before
     after, _ = _positions(states, first, first + 1000)
     assert len(held) > 50 and enabled[-1] and setpoints.get_subscription_count() > 0
     assert abs(np.mean(held)) < 200e-9   # the new zero, but for the released friction spring
-    values = diagnostics.wait(controller_name, lambda v: int(v['samples']) > 0, 5.0,
+    values = diagnostics.wait(controller_name, lambda v: int(v['samples']) > 0, nh.WAIT_S,
                               since=time.monotonic())
     # the old set-point came back (transient-local history) and was not taken: dropped as
     # history, or refused while the driver was disabled (issue 13: set-points belong to an
