@@ -29,7 +29,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 SEQ = f'{nh.NS}/step_sequencer'
 STEPS = 2
-DWELL_S = 0.5
+#: 2 s of sim time left at the pause, so the plan normally still runs when it ends (the graph
+#: runs on without the sequencer, up to ~1.7x real time when idle): with the fix reverted the
+#: stall check then aborts it (seen); with a 0.5 s dwell the backlog finished it first and only
+#: self_paused (0) told the two apart
+DWELL_S = 2.0
 #: beyond the 1 s stall bound by a clear margin: the old check, whichever callback ran first
 #: after SIGCONT, saw over 1 s of silence (a pause of exactly the bound is a coin toss)
 PAUSE_S = 1.5
