@@ -18,6 +18,8 @@ from friction_drive_axis.interface import LOOP_STATUS
 from friction_drive_axis.nodes.driver.servo_loop import FIRST_COMMAND_S, REPUBLISH_S, ServoLoop
 import node_helpers as nh
 import pytest
+from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.srv import GetParameters, ListParameters
 from sensor_msgs.msg import JointState
 
 PERIOD_NS = 500_000
@@ -344,6 +346,17 @@ def test_driver_services_refuse_cleanly_and_latch_faults(ros_graph):
     assert reply.success and 'estop' in reply.message
     assert nh.set_bool(client, f'{node}/enable', True).success
     assert client.spin_until(lambda: enabled[-1], 5.0)
+    # every parameter reads back in one call, as ros2 param dump and the recorder read them
+    # (a read-only array declared empty used to stay uninitialised and fail the whole call)
+    names = client.call_service(ListParameters, f'{node}/list_parameters',
+                                ListParameters.Request()).result.names
+    values = client.call_service(GetParameters, f'{node}/get_parameters',
+                                 GetParameters.Request(names=names)).values
+    assert len(values) == len(names) > 50
+    empty = values[names.index('can.feedback.warning_signals')]
+    assert empty.type == ParameterType.PARAMETER_STRING_ARRAY and empty.string_array_value == []
+    result = client.set_parameters(node, {'can.feedback.warning_signals': ['FB_FAULT']})[0]
+    assert not result.successful
     # parameters: start-up ones are refused with a reason, live ones accepted
     result = client.set_parameters(node, {'plant.carriage_mass_kg': 12.0})[0]
     assert not result.successful and 'fixed at start-up' in result.reason

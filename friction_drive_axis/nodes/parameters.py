@@ -14,7 +14,7 @@ boundary.
 """
 
 import re
-from typing import Any, Callable, Dict, List, Optional, Tuple, Type
+from typing import Any, Callable, Dict, List, Optional, Set, Tuple, Type
 
 from friction_drive_axis.core.config.params_file import SHARED_PARAMETER_NAMES
 from friction_drive_axis.core.config.schema import from_flat, LeafInfo, leaves, Section, StrTuple
@@ -75,11 +75,14 @@ class NodeConfig:
         self._own_leaves = list(leaves(section))
         self._names = {leaf.name for leaf in self._shared_leaves + self._own_leaves}
         self._listeners: List[Callable[[SharedConfig, Section], None]] = []
+        #: read-only arrays declared empty: refused here (their descriptor cannot say it)
+        self._fixed_empty: Set[str] = set()
         for leaf in self._shared_leaves + self._own_leaves:
-            default: Any = list(leaf.default) if leaf.value_type in _ARRAYS else leaf.default
-            if leaf.value_type in _ARRAYS and not default:
-                default = _ARRAYS[leaf.value_type]
-            node.declare_parameter(leaf.name, default, descriptor(leaf))
+            if leaf.value_type in _ARRAYS and not leaf.default:
+                self._declare_empty_array(leaf)
+            else:
+                default = list(leaf.default) if leaf.value_type in _ARRAYS else leaf.default
+                node.declare_parameter(leaf.name, default, descriptor(leaf))
         self.shared, self.section = self._build({})
         self._float_leaves = {leaf.name for leaf in self._shared_leaves + self._own_leaves
                               if leaf.value_type is float}
@@ -87,6 +90,22 @@ class NodeConfig:
         node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
+
+    def _declare_empty_array(self, leaf: LeafInfo) -> None:
+        # rclpy types an empty list as a byte array, and a parameter declared by its type alone
+        # stays uninitialised: getting it raises, which fails every get_parameters call that
+        # names it (ros2 param dump, a recorder storing the node's parameters). So: declare
+        # it by type, writable, and set the typed empty value unless an override gave one
+        kind = _ARRAYS[leaf.value_type]
+        desc = descriptor(leaf)
+        if desc.read_only:
+            desc.read_only = False
+            self._fixed_empty.add(leaf.name)
+        self._node.declare_parameter(leaf.name, kind, desc)
+        try:
+            self._node.get_parameter(leaf.name)
+        except ParameterUninitializedException:
+            self._node.set_parameters([Parameter(leaf.name, kind, [])])
 
     def _current(self, leaf: LeafInfo) -> Any:
         try:
@@ -129,6 +148,10 @@ class NodeConfig:
         mistyped = [self._mistyped.pop(p.name) for p in params if p.name in self._mistyped]
         if mistyped:
             return SetParametersResult(successful=False, reason='; '.join(mistyped))
+        fixed = [p.name for p in params if p.name in self._fixed_empty]
+        if fixed:
+            return SetParametersResult(successful=False, reason='read-only parameter(s): '
+                                       + ', '.join(fixed))
         changes = {p.name: p.value for p in params if p.name in self._names}
         if not changes:
             return SetParametersResult(successful=True)
