@@ -51,8 +51,7 @@ import tempfile
 import time
 from typing import Dict, List, Optional
 
-from friction_drive_axis import cdr
-from friction_drive_axis.bag.reader import BagReader
+from friction_drive_axis.analysis.recorded import load_run
 from friction_drive_axis.core.config.axis import AxisConfig
 from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.config.params_file import (dump_params_file, load_params_file,
@@ -277,11 +276,8 @@ class Bench:
         finally:
             graph.stop(recorder)
         (bag,) = [p for p in bags.iterdir() if p.is_dir()]
-        with BagReader(bag) as reader:
-            rows = [cdr.decode_first(data, 0)
-                    for _, _, _, data in reader.messages([f'{NS}/joint_states'])]
-        stamps = np.array([r[0] for r in rows], dtype=np.int64)
-        y = np.array([r[1] for r in rows], dtype=float)
+        states = load_run(bag, NS).joint_states
+        stamps, y = states.stamp_ns, states.column('position')
         t = (stamps - t_en) * 1e-9
         if t[-1] < self.args.rest_seconds - 0.1:
             print(f'  (joint_states recorded up to {t[-1]:.3f} s after the enable)', flush=True)

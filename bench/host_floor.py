@@ -30,7 +30,7 @@ import numpy as np
 def measure(seconds: float, rate_hz: float, priority: int) -> Dict[str, float]:
     """Run the bare loop for ``seconds``; return its period figures."""
     shipped = load_params_file(config_path('axis_sim.yaml')).container.realtime
-    scheduling = RealtimeScheduling(type(shipped)(**{**vars(shipped), 'priority': priority}))
+    scheduling = RealtimeScheduling(shipped.replace(priority=priority))
     scheduling.apply_process()
     period_ns = int(round(1e9 / rate_hz))
     cycles = int(seconds * rate_hz)

@@ -22,8 +22,7 @@ import re
 import shutil
 import time
 
-from friction_drive_axis import cdr
-from friction_drive_axis.bag.reader import BagReader
+from friction_drive_axis.analysis.recorded import load_run
 from friction_drive_axis.cli.processes import find_executable
 from friction_drive_axis.core.config.controller import CONTROLLER_MODES
 from friction_drive_axis.core.config.params_file import load_params_file, with_overrides
@@ -99,11 +98,8 @@ def test_realtime_pid_imc_resolves_25nm_steps_and_holds_every_20ms_mean(ros_grap
     finally:
         logs = ''.join(ros_graph.output(p)[-1500:] for p in procs)
     (bag,) = [p for p in bags.iterdir() if p.is_dir()]
-    with BagReader(bag) as reader:
-        rows = [cdr.decode_first(data, 0)
-                for _, _, _, data in reader.messages([f'{nh.NS}/joint_states'])]
-    stamps = np.array([r[0] for r in rows], dtype=np.int64)
-    y = np.array([r[1] for r in rows], dtype=float)
+    states = load_run(bag, nh.NS).joint_states
+    stamps, y = states.stamp_ns, states.column('position')
     assert (stamps[-1] - stamps[0]) * 1e-9 > REST_S, logs
     assert enabled[-1] and values['fault'] == '', logs
     t = (stamps - stamps[0]) * 1e-9

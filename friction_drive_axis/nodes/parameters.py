@@ -108,13 +108,8 @@ class NodeConfig:
             self._node.set_parameters([Parameter(leaf.name, kind, [])])
 
     def _current(self, leaf: LeafInfo) -> Any:
-        try:
-            value = self._node.get_parameter(leaf.name).value
-        except ParameterUninitializedException:  # an array declared empty, by type only
-            value = None
-        if leaf.value_type in _ARRAYS:
-            return tuple(value) if value is not None else ()
-        return value
+        value = self._node.get_parameter(leaf.name).value
+        return tuple(value) if leaf.value_type in _ARRAYS else value
 
     def _build(self, changes: Dict[str, Any]) -> Tuple[SharedConfig, Section]:
         def values(group: List[LeafInfo]) -> Dict[str, Any]:
